@@ -1,0 +1,18 @@
+"""Interactive 3D widgets (pythreejs + ipywidgets) and static pictures (matplotlib).
+
+- :func:`plot`, :func:`plot_row`: meshplot-shaped viewers whose ``update`` rewrites buffers in place.
+- :class:`InterpolationPlayer`: Play + slider over t, frames from an array or a decoder callable.
+- :class:`MaskEditor`: parts by checkbox, a geodesic ball by picking, soft falloff -> per-face mask.
+- :class:`PoseMixer`: region -> target pose dropdowns.
+- :class:`CodeExplorer`: sliders along PCA directions of the code.
+- :mod:`pandas_nb.viz.static`: ``render`` / ``render_row`` -> PNG bytes.
+"""
+from .explorer import CodeExplorer, pca
+from .mask import MaskEditor, falloff_mask, face_mask, part_mask
+from .mixer import PoseMixer
+from .player import InterpolationPlayer
+from .static import render, render_row
+from .viewer import Row, Viewer, plot, plot_row
+
+__all__ = ["plot", "plot_row", "Viewer", "Row", "render", "render_row", "InterpolationPlayer",
+           "MaskEditor", "PoseMixer", "CodeExplorer", "pca", "part_mask", "falloff_mask", "face_mask"]

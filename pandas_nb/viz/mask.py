@@ -1,0 +1,253 @@
+"""Masks for localized control: parts by label, a geodesic ball with soft falloff, and the
+interactive :class:`MaskEditor`.
+
+A mask is per vertex in [0, 1]; the model takes it per face (mean of the face's three vertices),
+which is also what ``python -m pandas_nb interpolate --mask MASK.npy`` reads.
+
+Ball with soft falloff, for geodesic distance d from a picked vertex, radius r and falloff width w:
+
+    m(d) = 1                              for d <= r
+    m(d) = 1 - smoothstep((d - r) / w)    for r < d < r + w,   smoothstep(x) = 3x^2 - 2x^3
+    m(d) = 0                              for d >= r + w
+
+(w = 0 gives the binary ball of the paper). The edited mask is the union (pointwise max) of the
+selected parts and the ball.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .viewer import check_mesh
+
+
+def part_mask(labels, selected):
+    """(n,) float64 mask: 1 on vertices whose label is in ``selected``, else 0.
+
+    Args:
+        labels: (n,) integer part label per vertex.
+        selected: iterable of part ids (ints).
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 1 or labels.dtype.kind not in "iu":
+        raise ValueError(f"labels must be a 1-D integer array, got shape {labels.shape} dtype {labels.dtype}")
+    return np.isin(labels, np.asarray(list(selected), dtype=np.int64)).astype(np.float64)
+
+
+def falloff_mask(distance, radius, falloff=0.0):
+    """(n,) float64 ball mask from distances (formula in the module docstring).
+
+    Args:
+        distance: (n,) non-negative distances (e.g. geodesic from the ball's centre).
+        radius: r >= 0.
+        falloff: w >= 0, width of the smooth transition outside the radius.
+
+    >>> falloff_mask(np.array([0.0, 1.0, 1.5, 2.0]), radius=1.0, falloff=1.0).tolist()
+    [1.0, 1.0, 0.5, 0.0]
+    """
+    d = np.asarray(distance, dtype=np.float64)
+    if radius < 0 or falloff < 0:
+        raise ValueError(f"radius and falloff must be >= 0, got {radius} and {falloff}")
+    if falloff == 0:
+        return (d <= radius).astype(np.float64)
+    x = np.clip((d - radius) / falloff, 0.0, 1.0)
+    return 1.0 - (3 * x**2 - 2 * x**3)
+
+
+def face_mask(F, mask_vertices):
+    """(m,) per-face mask: mean of the face's three vertex values."""
+    F = np.asarray(F)
+    return np.asarray(mask_vertices, dtype=np.float64)[F].mean(axis=1)
+
+
+class GeodesicDistance:
+    """Geodesic distance from one vertex, precomputed once per mesh.
+
+    ``method="heat"`` uses libigl's heat method (``heat_geodesics_precompute`` once, then one
+    cheap ``heat_geodesics_solve`` per source; approximate, smooth); ``"exact"`` uses
+    ``igl.exact_geodesic`` (MMP, slower). Results per source vertex are cached.
+
+    Args:
+        V: (n, 3) float64 vertices; F: (m, 3) int64 faces.
+        method: ``"heat"`` or ``"exact"``.
+    """
+
+    def __init__(self, V, F, method="heat"):
+        import igl
+
+        if method not in ("heat", "exact"):
+            raise ValueError(f"method must be 'heat' or 'exact', got {method!r}")
+        self.V, self.F = check_mesh(V, F)
+        self.method = method
+        self._cache = {}
+        if method == "heat":
+            self._data = igl.HeatGeodesicsData()
+            igl.heat_geodesics_precompute(self.V, self.F, self._data)
+
+    def __call__(self, vertex):
+        """(n,) float64 distances from vertex index ``vertex`` (distance 0 there)."""
+        import igl
+
+        vertex = int(vertex)
+        if not 0 <= vertex < len(self.V):
+            raise ValueError(f"vertex {vertex} is outside 0..{len(self.V) - 1}")
+        if vertex not in self._cache:
+            src = np.array([vertex], dtype=np.int64)
+            if self.method == "heat":
+                d = igl.heat_geodesics_solve(self._data, src)
+            else:
+                d = igl.exact_geodesic(self.V, self.F, VS=src, VT=np.arange(len(self.V), dtype=np.int64))
+            d = np.maximum(np.asarray(d, dtype=np.float64), 0.0)
+            d[vertex] = 0.0
+            self._cache[vertex] = d
+        return self._cache[vertex]
+
+
+def mask_colors(mask, base=(0.82, 0.82, 0.82), high=(0.86, 0.18, 0.16)):
+    """(k, 3) float32 colours blending ``base`` (mask 0) to ``high`` (mask 1)."""
+    m = np.clip(np.asarray(mask, dtype=np.float64), 0, 1)[:, None]
+    return ((1 - m) * np.asarray(base) + m * np.asarray(high)).astype(np.float32)
+
+
+class MaskEditor:
+    """Paint a mask: parts by checkbox, a geodesic ball by double-clicking a point, soft falloff.
+
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces.
+        labels: optional (n,) integer part label per vertex.
+        part_names: names of the parts (label i is ``part_names[i]``); default ``part 0``, ...
+        radius: initial ball radius (default 15% of the bounding-box diagonal).
+        falloff: initial falloff width (default 0).
+        center: initial ball centre vertex or None (no ball until one is picked).
+        geodesic: ``"heat"`` or ``"exact"`` (see :class:`GeodesicDistance`).
+        **view: options of :func:`pandas_nb.viz.plot`.
+
+    Attributes:
+        mask_vertices: (n,) float64 in [0, 1].
+        mask_faces: (m,) float64 in [0, 1], what the model and the CLI take.
+        viewer: the :class:`~pandas_nb.viz.Viewer` (mask shown as colour).
+        part_boxes, radius_slider, falloff_slider, ball_box, picker: the controls.
+        widget: the whole editor.
+    """
+
+    def __init__(self, V, F, labels=None, part_names=None, *, radius=None, falloff=0.0, center=None,
+                 geodesic="heat", **view):
+        import ipywidgets as W
+        import pythreejs as p3
+
+        from .viewer import Viewer
+
+        self.V, self.F = check_mesh(V, F)
+        n = len(self.V)
+        if labels is not None:
+            labels = np.asarray(labels)
+            if labels.shape != (n,):
+                raise ValueError(f"labels must have shape ({n},), got {labels.shape}")
+            n_parts = int(labels.max()) + 1
+            if part_names is None:
+                part_names = [f"part {i}" for i in range(n_parts)]
+            if len(part_names) < n_parts:
+                raise ValueError(f"{len(part_names)} part names for labels up to {n_parts - 1}")
+        elif part_names is not None:
+            raise ValueError("part_names given without labels")
+        self.labels = labels
+        self.part_names = list(part_names) if part_names is not None else []
+        self.geodesic = GeodesicDistance(self.V, self.F, method=geodesic)
+        diag = float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+        self.center = None if center is None else int(center)
+        self._callbacks = []
+
+        view.setdefault("controls", False)
+        view.setdefault("static_fallback", False)
+        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **view)
+        self.part_boxes = [W.Checkbox(value=False, description=name, indent=False)
+                           for name in self.part_names]
+        self.ball_box = W.Checkbox(value=True, description="ball (double-click the mesh)", indent=False)
+        r0 = 0.15 * diag if radius is None else float(radius)
+        self.radius_slider = W.FloatSlider(value=r0, min=0.0, max=round(0.6 * diag, 6),
+                                           step=round(diag / 200, 6), description="radius",
+                                           continuous_update=True, readout_format=".3f")
+        self.falloff_slider = W.FloatSlider(value=float(falloff), min=0.0, max=round(0.4 * diag, 6),
+                                            step=round(diag / 200, 6), description="falloff",
+                                            continuous_update=True, readout_format=".3f")
+        self.status = W.HTML()
+        self.picker = p3.Picker(controlling=self.viewer.mesh, event="dblclick")
+        self.viewer.renderer.controls = list(self.viewer.renderer.controls) + [self.picker]
+        self.picker.observe(self._on_pick, names=["point"])
+        for w in [*self.part_boxes, self.ball_box, self.radius_slider, self.falloff_slider]:
+            w.observe(self._on_control, names="value")
+        controls = W.VBox([W.HTML("<b>parts</b>"), *self.part_boxes, self.ball_box,
+                           self.radius_slider, self.falloff_slider, self.status])
+        self.widget = W.HBox([self.viewer.widget, controls])
+        self._recompute()
+
+    # -- maths ----------------------------------------------------------------------------
+    @property
+    def selected_parts(self):
+        """List of selected part ids."""
+        return [i for i, b in enumerate(self.part_boxes) if b.value]
+
+    def _recompute(self):
+        n = len(self.V)
+        m = np.zeros(n)
+        if self.labels is not None and self.selected_parts:
+            m = part_mask(self.labels, self.selected_parts)
+        if self.ball_box.value and self.center is not None:
+            ball = falloff_mask(self.geodesic(self.center), self.radius_slider.value,
+                                self.falloff_slider.value)
+            m = np.maximum(m, ball)
+        self.mask_vertices = m
+        self.mask_faces = face_mask(self.F, m)
+        self.viewer.update(colors=mask_colors(m))
+        centre = "none" if self.center is None else f"vertex {self.center}"
+        self.status.value = (f"ball centre: {centre}; mask covers {100 * self.mask_faces.mean():.1f}% "
+                             f"of faces (mean value)")
+        for cb in self._callbacks:
+            cb(self)
+
+    def _on_control(self, change):
+        self._recompute()
+
+    def _on_pick(self, change):
+        face = int(self.picker.faceIndex)
+        if face < 0 or face >= len(self.F):
+            return
+        corners = self.F[face]
+        p = np.asarray(self.picker.point, dtype=np.float64)
+        self.set_center(int(corners[np.argmin(np.linalg.norm(self.V[corners] - p, axis=1))]))
+
+    # -- API ------------------------------------------------------------------------------
+    def set_center(self, vertex):
+        """Put the ball's centre on vertex index ``vertex`` (what a double-click does)."""
+        vertex = int(vertex)
+        if not 0 <= vertex < len(self.V):
+            raise ValueError(f"vertex {vertex} is outside 0..{len(self.V) - 1}")
+        self.center = vertex
+        self._recompute()
+
+    def select_parts(self, names):
+        """Tick exactly the parts named in ``names`` (list of part names)."""
+        unknown = set(names) - set(self.part_names)
+        if unknown:
+            raise ValueError(f"unknown part names {sorted(unknown)}; parts are {self.part_names}")
+        for b, name in zip(self.part_boxes, self.part_names):
+            b.unobserve(self._on_control, names="value")
+            b.value = name in names
+            b.observe(self._on_control, names="value")
+        self._recompute()
+
+    def on_change(self, callback):
+        """Call ``callback(editor)`` after every change of the mask."""
+        self._callbacks.append(callback)
+
+    def save(self, path):
+        """Save the per-face mask, (m,) float32, as .npy (what the interpolate CLI takes)."""
+        path = str(path)
+        if not path.endswith(".npy"):
+            raise ValueError(f"mask files are .npy, got {path!r}")
+        np.save(path, self.mask_faces.astype(np.float32))
+        return path
+
+    def _repr_mimebundle_(self, **kwargs):
+        from .viewer import widget_bundle
+
+        return widget_bundle(self.widget, [self.viewer], **kwargs)

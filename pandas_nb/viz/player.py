@@ -1,0 +1,171 @@
+"""Interpolation player: Play + slider over t in [0, 1], source | interpolated | target.
+
+Frames come from an array (K, n, 3) (playback only rewrites a buffer) or from a decoder callable
+``t -> (n, 3)``. With a callable, frames are computed on a grid of ``n_steps`` values of t, cached,
+and decoded ahead: after showing frame k a single background worker decodes the next
+``lookahead`` frames in the playing direction, so the kernel only waits when the slider jumps.
+All decodes run on that one worker, so the callable never runs twice at once.
+"""
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .viewer import check_mesh
+
+
+class InterpolationPlayer:
+    """Play an interpolation between a source and a target.
+
+    Args:
+        V: (n, 3) source vertices (shown left, and as frame 0 when decoding).
+        F: (m, 3) faces.
+        frames: (K, n, 3) precomputed frames for t = linspace(0, 1, K), or None.
+        decode: callable ``t (float) -> (n, 3)``, used when ``frames`` is None.
+        n_steps: number of t values when decoding (>= 2).
+        target: (n, 3) target vertices for the right view; default the last frame
+            (decoded at t = 1 when a callable is given).
+        c: colours for all views (see :func:`pandas_nb.viz.plot`).
+        lookahead: frames decoded ahead (0 disables the background worker).
+        interval: milliseconds between Play steps.
+        side_by_side: show source | interpolated | target (else the interpolated view only).
+        titles: three titles.
+        **view: options of :func:`pandas_nb.viz.plot_row` (per view).
+
+    Attributes:
+        t_slider (FloatSlider), play (Play), row (:class:`~pandas_nb.viz.Row`),
+        viewer (the middle :class:`~pandas_nb.viz.Viewer`), widget, ts (K,) values of t.
+    """
+
+    def __init__(self, V, F, frames=None, decode=None, *, n_steps=21, target=None, c=None,
+                 lookahead=3, interval=80, side_by_side=True,
+                 titles=("source", "interpolated", "target"), **view):
+        import ipywidgets as W
+
+        from .viewer import plot_row
+
+        self.V, self.F = check_mesh(V, F)
+        if (frames is None) == (decode is None):
+            raise ValueError("give exactly one of frames (K, n, 3) or decode (callable t -> (n, 3))")
+        self._cache = {}
+        self._futures = {}
+        self._executor = None
+        if frames is not None:
+            frames = np.asarray(frames, dtype=np.float64)
+            if frames.ndim != 3 or frames.shape[1:] != self.V.shape or frames.shape[0] < 2:
+                raise ValueError(f"frames must have shape (K >= 2, {len(self.V)}, 3), got {frames.shape}")
+            self.ts = np.linspace(0.0, 1.0, frames.shape[0])
+            self._cache = {k: frames[k] for k in range(len(frames))}
+            self.decode = None
+        else:
+            if not callable(decode):
+                raise ValueError("decode must be a callable t -> (n, 3)")
+            if int(n_steps) < 2:
+                raise ValueError(f"n_steps must be >= 2, got {n_steps}")
+            self.ts = np.linspace(0.0, 1.0, int(n_steps))
+            self.decode = decode
+            if lookahead > 0:
+                self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pandas-nb-decode")
+        self.lookahead = int(lookahead)
+        self._direction = 1
+        self._k = 0
+        K = len(self.ts)
+        T = self.frame(K - 1) if target is None else check_mesh(target, self.F)[0]
+        meshes = [(self.V, self.F, c), (self.frame(0), self.F, c), (T, self.F, c)]
+        if not side_by_side:
+            meshes, titles = meshes[1:2], titles[1:2]
+        self.row = plot_row(meshes, titles=list(titles), **view)
+        self.viewer = self.row[1] if side_by_side else self.row[0]
+        self.t_slider = W.FloatSlider(value=0.0, min=0.0, max=1.0, step=1.0 / (K - 1),
+                                      description="t", readout_format=".3f", continuous_update=True)
+        self.play = W.Play(value=0, min=0, max=K - 1, step=1, interval=int(interval),
+                           description="play")
+        self.play.observe(self._on_play, names="value")
+        self.t_slider.observe(self._on_t, names="value")
+        self.widget = W.VBox([self.row.widget, W.HBox([self.play, self.t_slider])])
+
+    # -- frames ---------------------------------------------------------------------------
+    def _decode_checked(self, k):
+        X = np.asarray(self.decode(float(self.ts[k])), dtype=np.float64)
+        if X.shape != self.V.shape:
+            raise ValueError(f"decode({self.ts[k]:.3f}) returned shape {X.shape}, expected {self.V.shape}")
+        return X
+
+    def _submit(self, k):
+        if k in self._cache or k in self._futures:
+            return
+        self._futures[k] = self._executor.submit(self._decode_checked, k)
+
+    def frame(self, k):
+        """(n, 3) float64 frame k (t = ts[k]), decoding it (and caching it) if needed."""
+        k = int(k)
+        if not 0 <= k < len(self.ts):
+            raise ValueError(f"frame index {k} is outside 0..{len(self.ts) - 1}")
+        if k not in self._cache:
+            if self._executor is not None:
+                self._submit(k)
+                self._cache[k] = self._futures.pop(k).result()
+            else:
+                self._cache[k] = self._decode_checked(k)
+        return self._cache[k]
+
+    def _prefetch(self, k):
+        if self._executor is None:
+            return
+        for j in range(1, self.lookahead + 1):
+            i = k + j * self._direction
+            if 0 <= i < len(self.ts):
+                self._submit(i)
+        for i, fut in list(self._futures.items()):      # harvest finished work
+            if fut.done():
+                self._cache[i] = self._futures.pop(i).result()
+
+    def precompute(self, progress=True):
+        """Decode every frame now (tqdm bar); afterwards playback only rewrites buffers."""
+        from tqdm.auto import tqdm
+
+        for k in tqdm(range(len(self.ts)), desc="decoding frames", disable=not progress):
+            self.frame(k)
+
+    @property
+    def n_cached(self):
+        """Number of frames decoded so far."""
+        return len(self._cache)
+
+    # -- controls -------------------------------------------------------------------------
+    def show_frame(self, k):
+        """Show frame k in the middle view (what the slider and Play call)."""
+        k = int(k)
+        self._direction = 1 if k >= self._k else -1
+        self._k = k
+        self.viewer.update(vertices=self.frame(k))
+        self._prefetch(k)
+
+    def _on_t(self, change):
+        k = int(round(change["new"] * (len(self.ts) - 1)))
+        if self.play.value != k:
+            self.play.value = k          # triggers show_frame through _on_play
+        else:
+            self.show_frame(k)
+
+    def _on_play(self, change):
+        k = int(change["new"])
+        t = float(self.ts[k])
+        if abs(self.t_slider.value - t) > 1e-12:
+            self.t_slider.unobserve(self._on_t, names="value")
+            self.t_slider.value = t
+            self.t_slider.observe(self._on_t, names="value")
+        self.show_frame(k)
+
+    def close(self):
+        """Stop the background worker and close the widgets."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+        self.widget.close()
+
+    def _repr_mimebundle_(self, **kwargs):
+        from .viewer import widget_bundle
+
+        return widget_bundle(self.widget, self.row.viewers, **kwargs)

@@ -1,0 +1,161 @@
+"""Static pictures (PNG) of the same views, for docs, the README and places without a kernel.
+
+The mesh is projected orthographically along the view direction of :mod:`pandas_nb.viz.camera`
+(same ``elev``/``azim`` as the widgets), faces are flat shaded with a two-sided Lambert term
+``ambient + diffuse * |n . l|`` and drawn back to front (painter's algorithm) as one matplotlib
+``PolyCollection``. This is an own 2-D projection rather than mplot3d's ``Poly3DCollection``: it
+draws 20k faces in well under a second, gives exactly the widgets' view direction and keeps
+equal axis scales without mplot3d's box.
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from .camera import view_direction
+from .colors import resolve_colors
+
+
+def _frame(elev, azim):
+    d = view_direction(elev, azim)               # towards the viewer
+    up = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.999 else np.array([0.0, 0.0, -1.0])
+    right = np.cross(up, d)
+    right /= np.linalg.norm(right)
+    up2 = np.cross(d, right)
+    return right, up2, d
+
+
+def shade(V, F, rgb, on, elev=15.0, azim=30.0, light=(-0.4, 0.6, 0.7), ambient=0.35, diffuse=0.65):
+    """Flat-shaded face colours.
+
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces.
+        rgb: (n, 3) or (m, 3) colours in [0, 1], on vertices or faces as ``on`` says.
+        light: (3,) light direction in view coordinates (x right, y up, z towards the viewer).
+
+    Returns:
+        (m, 3) float64 shaded face colours in [0, 1].
+    """
+    right, up, d = _frame(elev, azim)
+    l_world = np.asarray(light, dtype=np.float64) @ np.stack([right, up, d])
+    l_world /= np.linalg.norm(l_world)
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    face_rgb = rgb[F].mean(axis=1) if on == "vertices" else rgb
+    intensity = ambient + diffuse * np.abs(n @ l_world)
+    return np.clip(face_rgb * intensity[:, None], 0.0, 1.0)
+
+
+def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0,
+         wireframe=False, wire_color="#222222", title=None, light=(-0.4, 0.6, 0.7)):
+    """Draw a flat-shaded mesh into a matplotlib ``Axes`` (equal aspect, no axis box).
+
+    Args:
+        ax: matplotlib Axes (2-D).
+        V: (n, 3) vertices; F: (m, 3) integer faces.
+        c: colours as for :func:`pandas_nb.viz.plot`.
+        elev, azim: view direction in degrees (as the widgets).
+        wireframe: draw the edges on top.
+    """
+    from matplotlib.collections import PolyCollection
+
+    from .viewer import check_mesh
+
+    V, F = check_mesh(V, F)
+    cols = resolve_colors(c, len(V), len(F), cmap, vmin, vmax, on)
+    right, up, d = _frame(elev, azim)
+    xy = np.stack([V @ right, V @ up], axis=1)
+    depth = (V @ d)[F].mean(axis=1)              # larger = nearer the viewer
+    order = np.argsort(depth, kind="stable")     # far first
+    face_rgb = shade(V, F, cols.rgb, cols.on, elev, azim, light)[order]
+    polys = xy[F[order]]
+    edge = wire_color if wireframe else face_rgb
+    coll = PolyCollection(polys, facecolors=face_rgb, edgecolors=edge,
+                          linewidths=0.25 if wireframe else 0.3, antialiaseds=False)
+    ax.add_collection(coll)
+    lo, hi = xy.min(0), xy.max(0)
+    pad = 0.04 * max(hi - lo)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    if title:
+        ax.set_title(title, fontsize=10)
+    return coll
+
+
+def _figure(ncols, size, dpi, background):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size[0] * ncols, size[1]), dpi=dpi, facecolor=background)
+    axes = [fig.add_subplot(1, ncols, i + 1) for i in range(ncols)]
+    for ax in axes:
+        ax.set_facecolor(background)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.92, wspace=0.02)
+    return fig, axes
+
+
+def _png(fig, dpi):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, facecolor=fig.get_facecolor())
+    return buf.getvalue()
+
+
+def render_figure(V, F, c=None, *, size=(4.0, 4.0), dpi=100, background="white", **options):
+    """A matplotlib ``Figure`` (no pyplot state) with one mesh; ``options`` as for :func:`draw`."""
+    fig, (ax,) = _figure(1, size, dpi, background)
+    draw(ax, V, F, c, **options)
+    return fig
+
+
+def render(V, F, c=None, *, size=(4.0, 4.0), dpi=100, background="white", **options):
+    """PNG bytes of one mesh (same view as the widgets).
+
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces; c: colours as for :func:`pandas_nb.viz.plot`.
+        size: (width, height) in inches; dpi: dots per inch.
+        background: figure colour.
+        **options: ``on``, ``cmap``, ``vmin``, ``vmax``, ``elev``, ``azim``, ``wireframe``,
+            ``title``, ``light`` (see :func:`draw`).
+
+    Returns:
+        bytes of a PNG image; show it with ``IPython.display.Image(data)``.
+    """
+    return _png(render_figure(V, F, c, size=size, dpi=dpi, background=background, **options), dpi)
+
+
+def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, background="white",
+               **options):
+    """PNG bytes of meshes side by side (e.g. source | interpolated | target).
+
+    Args:
+        meshes: list of (V, F) or (V, F, c).
+        titles: optional list of strings.
+        ons: optional list of ``on`` values (``"vertices"``/``"faces"``/None), one per mesh.
+        size: (width, height) in inches per panel.
+        **options: as for :func:`render`.
+    """
+    meshes = [tuple(m) for m in meshes]
+    if not meshes:
+        raise ValueError("render_row needs at least one mesh")
+    if titles is not None and len(titles) != len(meshes):
+        raise ValueError(f"{len(titles)} titles for {len(meshes)} meshes")
+    if ons is not None and len(ons) != len(meshes):
+        raise ValueError(f"{len(ons)} 'ons' for {len(meshes)} meshes")
+    fig, axes = _figure(len(meshes), size, dpi, background)
+    for i, (ax, m) in enumerate(zip(axes, meshes)):
+        if len(m) not in (2, 3):
+            raise ValueError("each mesh is (V, F) or (V, F, c)")
+        draw(ax, m[0], m[1], m[2] if len(m) == 3 else None, on=None if ons is None else ons[i],
+             title=None if titles is None else titles[i], **options)
+    # one scale for all panels, so sizes compare
+    half = max(max(np.diff(ax.get_xlim())[0], np.diff(ax.get_ylim())[0]) for ax in axes) / 2
+    for ax in axes:
+        cx, cy = np.mean(ax.get_xlim()), np.mean(ax.get_ylim())
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cy - half, cy + half)
+    return _png(fig, dpi)

@@ -1,0 +1,301 @@
+"""pythreejs mesh viewers in the shape of meshplot: ``plot(V, F, c)`` returns a handle whose
+``update(vertices=, colors=)`` rewrites the geometry buffers in place.
+
+One :class:`Viewer` owns one ``BufferGeometry``. With per-vertex colours the geometry is indexed
+(positions (n, 3), index (3m,)); with per-face colours it is unrolled (positions (3m, 3), three
+corners per face) because WebGL colours corners, not faces. ``update`` always assigns a new array
+of the same shape to the *same* ``BufferAttribute`` widget, so the browser keeps its objects and
+only uploads the bytes.
+
+Views side by side (:func:`plot_row`) share one camera object, so orbiting one view moves all.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .camera import bounding_box, fit_camera
+from .colors import resolve_colors
+
+
+def check_mesh(V, F):
+    """Validate (n, 3) vertices and (m, 3) faces; return float64 and int64 copies.
+
+    Raises:
+        ValueError: wrong shapes, non-finite vertices or face indices out of range.
+    """
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
+        raise ValueError(f"V must have shape (n, 3) with n > 0, got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
+        raise ValueError(f"F must have shape (m, 3) with m > 0, got {F.shape}")
+    if F.dtype.kind not in "iu":
+        raise ValueError(f"F must hold integer vertex indices, got dtype {F.dtype}")
+    V = V.astype(np.float64)
+    if not np.all(np.isfinite(V)):
+        raise ValueError("V contains NaN or inf")
+    if F.min() < 0 or F.max() >= V.shape[0]:
+        raise ValueError(f"F indexes vertices outside 0..{V.shape[0] - 1} (min {F.min()}, max {F.max()})")
+    return V, F.astype(np.int64)
+
+
+def vertex_normals(V, F):
+    """(n, 3) float32 area-weighted unit vertex normals of a triangle mesh (zero for isolated vertices)."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], fn)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return (N / np.where(norm > 0, norm, 1.0)).astype(np.float32)
+
+
+class Viewer:
+    """Handle on one interactive 3D view of a triangle mesh. Build it with :func:`plot`.
+
+    Attributes:
+        widget: the ipywidget to display (``Renderer``, or a ``VBox`` with a wireframe checkbox).
+        renderer, scene, camera, controls, mesh, wire: the pythreejs objects.
+        geometry: the ``BufferGeometry``; ``geometry.attributes['position']`` is rewritten by
+            :meth:`update`, ``'color'`` too.
+        V: (n, 3) float64 vertices currently shown; F: (m, 3) int64 faces.
+        colors_on: ``"vertices"`` or ``"faces"`` (fixed at construction).
+    """
+
+    def __init__(self, V, F, c=None, *, flat=True, wireframe=False, wire_color="#222222",
+                 cmap="viridis", vmin=None, vmax=None, on=None, width=360, height=360,
+                 background="#ffffff", elev=15.0, azim=30.0, fov=30.0, camera=None,
+                 controls=True, static_fallback=True):
+        import ipywidgets as W
+        import pythreejs as p3
+
+        self.V, self.F = check_mesh(V, F)
+        self.flat = bool(flat)
+        self.cmap, self.vmin, self.vmax = cmap, vmin, vmax
+        self.elev, self.azim = float(elev), float(azim)
+        self.static_fallback = bool(static_fallback)
+        self.background = background
+        cols = resolve_colors(c, len(self.V), len(self.F), cmap, vmin, vmax, on)
+        self.colors_on = cols.on
+        self._rgb = cols.rgb
+
+        attrs = {
+            "position": p3.BufferAttribute(array=self._positions(self.V), normalized=False),
+            "color": p3.BufferAttribute(array=self._corner_colors(cols.rgb), normalized=False),
+        }
+        if self.colors_on == "vertices":
+            attrs["index"] = p3.BufferAttribute(
+                array=self.F.astype(np.uint32).ravel(), normalized=False)
+        if not self.flat:
+            attrs["normal"] = p3.BufferAttribute(array=self._normals(self.V), normalized=False)
+        self.geometry = p3.BufferGeometry(attributes=attrs)
+        material = p3.MeshStandardMaterial(
+            vertexColors="VertexColors", flatShading=self.flat, side="DoubleSide",
+            roughness=0.8, metalness=0.0, polygonOffset=True, polygonOffsetFactor=1,
+            polygonOffsetUnits=1)
+        self.mesh = p3.Mesh(geometry=self.geometry, material=material)
+        self.wire = p3.Mesh(geometry=self.geometry, visible=bool(wireframe),
+                            material=p3.MeshBasicMaterial(color=wire_color, wireframe=True))
+        lights = [p3.AmbientLight(color="#ffffff", intensity=0.55),
+                  p3.DirectionalLight(color="#ffffff", position=[3, 5, 4], intensity=0.6),
+                  p3.DirectionalLight(color="#ffffff", position=[-4, -2, -3], intensity=0.3)]
+        self.scene = p3.Scene(children=[self.mesh, self.wire, *lights], background=background)
+        if camera is None:
+            camera = make_camera(self.V, width / height, elev=elev, azim=azim, fov=fov)
+        self.camera = camera
+        self.controls = p3.OrbitControls(controlling=camera, target=list(camera._pandas_target))
+        self.renderer = p3.Renderer(camera=camera, scene=self.scene, controls=[self.controls],
+                                    width=int(width), height=int(height), antialias=True)
+        self.wireframe_box = W.Checkbox(value=bool(wireframe), description="wireframe", indent=False)
+        W.link((self.wireframe_box, "value"), (self.wire, "visible"))
+        self.widget = W.VBox([self.renderer, self.wireframe_box]) if controls else self.renderer
+
+    # -- buffers -----------------------------------------------------------------------------
+    def _positions(self, V):
+        P = V if self.colors_on == "vertices" else V[self.F].reshape(-1, 3)
+        return np.ascontiguousarray(P, dtype=np.float32)
+
+    def _normals(self, V):
+        N = vertex_normals(V, self.F)
+        return N if self.colors_on == "vertices" else np.ascontiguousarray(N[self.F].reshape(-1, 3))
+
+    def _corner_colors(self, rgb):
+        return rgb if self.colors_on == "vertices" else np.ascontiguousarray(np.repeat(rgb, 3, axis=0))
+
+    @property
+    def position_attribute(self):
+        """The ``BufferAttribute`` holding positions (the same object for the viewer's lifetime)."""
+        return self.geometry.attributes["position"]
+
+    @property
+    def color_attribute(self):
+        """The ``BufferAttribute`` holding corner colours (same object for the viewer's lifetime)."""
+        return self.geometry.attributes["color"]
+
+    def update(self, vertices=None, colors=None):
+        """Rewrite positions and/or colours in place (no new widgets).
+
+        Args:
+            vertices: (n, 3) new vertex positions (same n as at construction).
+            colors: anything :func:`~pandas_nb.viz.colors.resolve_colors` takes; it must land on
+                the same element kind (vertices or faces) as at construction.
+        """
+        if vertices is not None:
+            V = np.asarray(vertices, dtype=np.float64)
+            if V.shape != self.V.shape:
+                raise ValueError(f"vertices must have shape {self.V.shape}, got {V.shape}")
+            if not np.all(np.isfinite(V)):
+                raise ValueError("vertices contain NaN or inf")
+            self.V = V
+            with self.geometry.hold_sync():
+                self.position_attribute.array = self._positions(V)
+                if not self.flat:
+                    self.geometry.attributes["normal"].array = self._normals(V)
+        if colors is not None:
+            cols = resolve_colors(colors, len(self.V), len(self.F), self.cmap, self.vmin, self.vmax,
+                                  on=self.colors_on)
+            self._rgb = cols.rgb
+            self.color_attribute.array = self._corner_colors(cols.rgb)
+
+    @property
+    def rgb(self):
+        """(n, 3) or (m, 3) float32 colours currently shown (per ``colors_on``)."""
+        return self._rgb
+
+    def set_wireframe(self, on):
+        """Show or hide the wireframe overlay."""
+        self.wireframe_box.value = bool(on)
+
+    def to_png(self, **kwargs):
+        """PNG bytes of the current state by the static renderer (same view direction)."""
+        from .static import render
+
+        return render(self.V, self.F, self._rgb, on=self.colors_on, elev=self.elev, azim=self.azim,
+                      wireframe=self.wire.visible, background=self.background, **kwargs)
+
+    def _repr_mimebundle_(self, **kwargs):
+        return widget_bundle(self.widget, [self] if self.static_fallback else [], **kwargs)
+
+
+def widget_bundle(widget, viewers, **kwargs):
+    """Mime bundle of ``widget`` plus, when ``viewers`` is not empty, an ``image/png`` picture of them
+    side by side, so a notebook saved with outputs shows a picture where no widget manager runs."""
+    import base64
+
+    bundle = widget._repr_mimebundle_(**kwargs)
+    if viewers:
+        from .static import render_row
+
+        png = render_row([(v.V, v.F, v.rgb) for v in viewers],
+                         ons=[v.colors_on for v in viewers], elev=viewers[0].elev,
+                         azim=viewers[0].azim, size=(3.0, 3.0))
+        bundle = dict(bundle)
+        bundle["image/png"] = base64.b64encode(png).decode("ascii")
+    return bundle
+
+
+def make_camera(V, aspect=1.0, elev=15.0, azim=30.0, fov=30.0):
+    """A pythreejs ``PerspectiveCamera`` fitted to the bounding box of (n, 3) points ``V``.
+
+    The fitted target is kept on the camera as ``camera._pandas_target`` so that viewers sharing
+    the camera orbit around the same point.
+    """
+    import pythreejs as p3
+
+    fit = fit_camera(V, fov=fov, aspect=aspect, elev=elev, azim=azim)
+    cam = p3.PerspectiveCamera(position=fit.position.tolist(), up=fit.up.tolist(), fov=fit.fov,
+                               aspect=fit.aspect, near=fit.near, far=fit.far)
+    cam._pandas_target = fit.target
+    cam._pandas_fit = fit
+    return cam
+
+
+def plot(V, F, c=None, **shading):
+    """Show a triangle mesh in an interactive 3D view (meshplot's shape).
+
+    Args:
+        V: (n, 3) vertex positions (any real dtype; stored float64, sent float32).
+        F: (m, 3) integer faces.
+        c: colours, chosen by shape: None, one colour, (n,) or (m,) scalars through ``cmap``,
+            (n, 3) or (m, 3) RGB in [0, 1] (see :mod:`pandas_nb.viz.colors`).
+        **shading: keyword options of :class:`Viewer`: ``flat`` (True), ``wireframe`` (False),
+            ``wire_color``, ``cmap`` ("viridis"), ``vmin``, ``vmax``, ``on``, ``width``, ``height``,
+            ``background``, ``elev``, ``azim``, ``fov``, ``camera`` (share one), ``controls``
+            (show the wireframe checkbox), ``static_fallback`` (PNG in the saved output).
+
+    Returns:
+        :class:`Viewer`; display it (last expression of a cell) and call ``.update(...)``.
+    """
+    return Viewer(V, F, c, **shading)
+
+
+class Row:
+    """Viewers side by side with one shared camera. Build it with :func:`plot_row`.
+
+    Attributes:
+        viewers: list of :class:`Viewer`.
+        camera: the shared ``PerspectiveCamera``.
+        widget: ``HBox`` of titled views.
+    """
+
+    def __init__(self, meshes, titles=None, link_cameras=True, static_fallback=True, **shading):
+        import ipywidgets as W
+
+        meshes = [tuple(m) for m in meshes]
+        if not meshes:
+            raise ValueError("plot_row needs at least one mesh")
+        for m in meshes:
+            if len(m) not in (2, 3):
+                raise ValueError("each mesh is (V, F) or (V, F, c)")
+        if titles is not None and len(titles) != len(meshes):
+            raise ValueError(f"{len(titles)} titles for {len(meshes)} meshes")
+        width = shading.pop("width", 300)
+        height = shading.pop("height", 300)
+        camera = None
+        if link_cameras:
+            allV = np.concatenate([check_mesh(m[0], m[1])[0] for m in meshes])
+            camera = make_camera(allV, width / height, elev=shading.get("elev", 15.0),
+                                 azim=shading.get("azim", 30.0), fov=shading.get("fov", 30.0))
+        self.camera = camera
+        self.viewers = []
+        for m in meshes:
+            self.viewers.append(Viewer(m[0], m[1], m[2] if len(m) == 3 else None, width=width,
+                                       height=height, camera=camera, controls=False,
+                                       static_fallback=False, **shading))
+        self.static_fallback = bool(static_fallback)
+        boxes = []
+        for i, v in enumerate(self.viewers):
+            label = W.HTML(f"<b>{titles[i]}</b>") if titles is not None else W.HTML("")
+            boxes.append(W.VBox([label, v.renderer]))
+        self.wireframe_box = W.Checkbox(value=self.viewers[0].wire.visible, description="wireframe",
+                                        indent=False)
+        for v in self.viewers:
+            W.link((self.wireframe_box, "value"), (v.wire, "visible"))
+        self.widget = W.VBox([W.HBox(boxes), self.wireframe_box])
+
+    def __getitem__(self, i):
+        return self.viewers[i]
+
+    def __len__(self):
+        return len(self.viewers)
+
+    def update(self, i, vertices=None, colors=None):
+        """``update`` of viewer ``i``."""
+        self.viewers[i].update(vertices=vertices, colors=colors)
+
+    def _repr_mimebundle_(self, **kwargs):
+        return widget_bundle(self.widget, self.viewers if self.static_fallback else [], **kwargs)
+
+
+def plot_row(meshes, titles=None, link_cameras=True, **shading):
+    """Several meshes side by side (e.g. source | interpolated | target) with linked cameras.
+
+    Args:
+        meshes: list of (V, F) or (V, F, c) tuples.
+        titles: optional list of strings, one per mesh.
+        link_cameras: share one camera (fitted to all meshes) so orbiting one view moves all.
+        **shading: as for :func:`plot`; ``width``/``height`` are per view.
+
+    Returns:
+        :class:`Row`.
+    """
+    return Row(meshes, titles=titles, link_cameras=link_cameras, **shading)
