@@ -1,0 +1,380 @@
+"""Triangle meshes as plain arrays: loading, saving, validation with clear errors, clean-up.
+
+Conventions used throughout the package:
+
+- ``V`` is a ``(n, 3)`` float64 array of vertex positions.
+- ``F`` is a ``(m, 3)`` int64 array of vertex indices, one row per triangle, counter-clockwise
+  seen from outside (the normal is ``(v1 - v0) x (v2 - v0)``).
+
+Nothing here repairs a mesh behind the caller's back: :func:`validate_mesh` raises a
+``ValueError`` that names the problem, and :func:`clean_mesh` is the explicit way to drop
+unreferenced vertices and degenerate faces.
+
+>>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+>>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+>>> r = validate_mesh(V, F)
+>>> (r.n_components, r.n_boundary_loops, r.is_closed)
+(1, 0, True)
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components as _cc
+
+__all__ = [
+    "MeshReport",
+    "as_mesh_arrays",
+    "load_mesh",
+    "save_mesh",
+    "validate_mesh",
+    "clean_mesh",
+    "check_same_connectivity",
+    "connected_components",
+    "face_areas",
+    "face_normals",
+    "edges_of",
+    "boundary_loops",
+    "bounding_box_diagonal",
+]
+
+MESH_SUFFIXES = (".obj", ".ply", ".off")
+
+
+@dataclass(frozen=True)
+class MeshReport:
+    """Facts about a mesh that passed :func:`validate_mesh`."""
+
+    n_vertices: int
+    n_faces: int
+    n_edges: int
+    n_components: int
+    n_boundary_loops: int
+    euler_characteristic: int
+    min_face_area: float
+    bbox_diagonal: float
+
+    @property
+    def is_closed(self) -> bool:
+        """True when no edge lies on a boundary (a watertight surface)."""
+        return self.n_boundary_loops == 0
+
+
+def as_mesh_arrays(V, F, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Check shapes and dtypes and return ``(V float64 (n,3), F int64 (m,3))``.
+
+    Raises ``ValueError`` naming the problem: wrong number of dimensions or columns, a non-numeric
+    or non-integer dtype, NaN/inf coordinates, indices out of range.
+    """
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise ValueError(f"{name}: vertices V must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise ValueError(f"{name}: faces F must have shape (m, 3) (triangles), got {F.shape}")
+    if not np.issubdtype(V.dtype, np.number) or np.issubdtype(V.dtype, np.complexfloating):
+        raise ValueError(f"{name}: vertices V must be real numbers, got dtype {V.dtype}")
+    if F.size and not np.issubdtype(F.dtype, np.integer):
+        if np.issubdtype(F.dtype, np.floating) and np.all(np.isfinite(F)) and np.all(F == np.round(F)):
+            raise ValueError(
+                f"{name}: faces F must have an integer dtype, got {F.dtype} "
+                "(convert with F.astype(np.int64) if the values are indices)"
+            )
+        raise ValueError(f"{name}: faces F must have an integer dtype, got {F.dtype}")
+    if len(V) == 0 or len(F) == 0:
+        raise ValueError(f"{name}: empty mesh ({len(V)} vertices, {len(F)} faces)")
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise ValueError(
+            f"{name}: {int(bad.sum())} vertices have NaN or inf coordinates (first: vertex {int(np.argmax(bad))})"
+        )
+    if F.min() < 0 or F.max() >= len(V):
+        j = int(np.argmax((F < 0).any(1) | (F >= len(V)).any(1)))
+        raise ValueError(
+            f"{name}: face indices must lie in [0, {len(V) - 1}] but face {j} is {F[j].tolist()}"
+        )
+    return V, F
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(m,) float64 triangle areas, ``0.5 * |(v1 - v0) x (v2 - v0)|``."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    return 0.5 * np.linalg.norm(c, axis=1)
+
+
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(m, 3) float64 unit normals ``(v1 - v0) x (v2 - v0)`` normalised (zero for degenerate faces)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    nrm = np.linalg.norm(c, axis=1, keepdims=True)
+    return np.divide(c, nrm, out=np.zeros_like(c), where=nrm > 0)
+
+
+def bounding_box_diagonal(V: np.ndarray) -> float:
+    """Length of the diagonal of the axis-aligned bounding box of ``V`` (..., 3)."""
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    return float(np.linalg.norm(V.max(0) - V.min(0)))
+
+
+def edges_of(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected edges of a triangle mesh and how many faces use each.
+
+    Returns:
+        E: (e, 2) int64 sorted vertex pairs (``E[:, 0] < E[:, 1]``), unique.
+        count: (e,) int64 number of faces incident to each edge (1 on a boundary, 2 inside a
+            manifold surface, more at a non-manifold edge).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    und = np.sort(he, axis=1)
+    E, count = np.unique(und, axis=0, return_counts=True)
+    return E, count
+
+
+def connected_components(F: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """Connected components of the vertex graph of ``F``.
+
+    Returns ``(n_components, labels)`` with ``labels`` (n,) int64, numbered in order of first
+    appearance of the lowest vertex index (component 0 holds vertex 0). An unreferenced vertex
+    is a component of its own.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_vertices, n_vertices))
+    n, labels = _cc(A, directed=False)
+    # relabel so that components are numbered by their smallest vertex
+    first = np.full(n, n_vertices, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n_vertices))
+    order = np.argsort(first)
+    remap = np.empty(n, dtype=np.int64)
+    remap[order] = np.arange(n)
+    return int(n), remap[labels].astype(np.int64)
+
+
+def boundary_loops(F: np.ndarray) -> list[np.ndarray]:
+    """Boundary loops of an edge-manifold mesh as lists of vertex indices (may be empty)."""
+    F = np.asarray(F, dtype=np.int64)
+    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E, count = edges_of(F)
+    bset = {tuple(e) for e in E[count == 1]}
+    if not bset:
+        return []
+    nxt: dict[int, int] = {}
+    for a, b in he:
+        key = (a, b) if a < b else (b, a)
+        if key in bset:
+            nxt[int(a)] = int(b)
+    loops = []
+    seen: set[int] = set()
+    for start in sorted(nxt):
+        if start in seen:
+            continue
+        loop = [start]
+        seen.add(start)
+        v = nxt[start]
+        while v != start and v not in seen:
+            loop.append(v)
+            seen.add(v)
+            v = nxt.get(v, start)
+        loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def validate_mesh(V, F, name: str = "mesh", area_tol: float = 1e-14) -> MeshReport:
+    """Check that ``(V, F)`` is a usable triangle mesh and describe it.
+
+    Raises ``ValueError`` with a message naming the problem for: wrong array shapes or dtypes,
+    NaN/inf coordinates, face indices out of range, a repeated index inside a face, zero-area faces
+    (area below ``area_tol`` times the squared bounding-box diagonal), unreferenced vertices and
+    non-manifold edges (used by more than two faces). Boundaries and several connected components
+    are allowed and reported.
+
+    Returns:
+        :class:`MeshReport` with counts of components and boundary loops.
+    """
+    V, F = as_mesh_arrays(V, F, name)
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    if rep.any():
+        idx = np.flatnonzero(rep)
+        raise ValueError(
+            f"{name}: {len(idx)} faces repeat a vertex index (first: face {idx[0]} = {F[idx[0]].tolist()}); "
+            "drop them with pandas_nb.mesh.clean_mesh"
+        )
+    diag = bounding_box_diagonal(V)
+    A = face_areas(V, F)
+    tiny = A <= area_tol * max(diag, 1e-300) ** 2
+    if tiny.any():
+        idx = np.flatnonzero(tiny)
+        raise ValueError(
+            f"{name}: {len(idx)} faces have zero area (first: face {idx[0]} = {F[idx[0]].tolist()}); "
+            "drop them with pandas_nb.mesh.clean_mesh"
+        )
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    if not used.all():
+        idx = np.flatnonzero(~used)
+        raise ValueError(
+            f"{name}: {len(idx)} vertices are not referenced by any face (first: vertex {idx[0]}); "
+            "drop them with pandas_nb.mesh.clean_mesh"
+        )
+    E, count = edges_of(F)
+    if (count > 2).any():
+        k = int(np.argmax(count > 2))
+        raise ValueError(
+            f"{name}: {int((count > 2).sum())} non-manifold edges (used by more than two faces; "
+            f"first: edge {E[k].tolist()} in {int(count[k])} faces)"
+        )
+    n_comp, _ = connected_components(F, len(V))
+    loops = boundary_loops(F)
+    return MeshReport(
+        n_vertices=len(V),
+        n_faces=len(F),
+        n_edges=len(E),
+        n_components=n_comp,
+        n_boundary_loops=len(loops),
+        euler_characteristic=len(V) - len(E) + len(F),
+        min_face_area=float(A.min()),
+        bbox_diagonal=diag,
+    )
+
+
+def clean_mesh(V, F, area_tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Drop degenerate faces (repeated index or zero area) and then unreferenced vertices.
+
+    This is the explicit clean-up that :func:`validate_mesh` points to; nothing calls it silently.
+
+    Returns:
+        V2: (n2, 3) float64 kept vertices, in their original order.
+        F2: (m2, 3) int64 kept faces, re-indexed into ``V2``.
+        kept: (n2,) int64 indices of the kept vertices in the input (``V2 = V[kept]``).
+    """
+    V, F = as_mesh_arrays(V, F)
+    diag = bounding_box_diagonal(V)
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    keep_f = ~rep & (face_areas(V, F) > area_tol * max(diag, 1e-300) ** 2)
+    F = F[keep_f]
+    if len(F) == 0:
+        raise ValueError("clean_mesh: no face is left after dropping degenerate faces")
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    kept = np.flatnonzero(used)
+    remap = np.full(len(V), -1, dtype=np.int64)
+    remap[kept] = np.arange(len(kept))
+    return V[kept].copy(), remap[F], kept
+
+
+def check_same_connectivity(F_a, F_b, names: tuple[str, str] = ("source", "target")) -> None:
+    """Raise ``ValueError`` unless two face arrays are identical (same triangles, same order).
+
+    Use where a computation needs registered meshes (per-vertex errors, Jacobians of a map S -> T).
+    Meshes with different connectivity (scans) must go through a connectivity-free path instead.
+    """
+    F_a = np.asarray(F_a)
+    F_b = np.asarray(F_b)
+    a, b = names
+    if F_a.shape != F_b.shape:
+        raise ValueError(
+            f"{a} and {b} must share connectivity here, but {a} has {F_a.shape[0]} faces and {b} has "
+            f"{F_b.shape[0]}; for meshes with a different connectivity (e.g. scans) use the "
+            "connectivity-free path (encode the target on its own mesh)"
+        )
+    diff = np.any(F_a != F_b, axis=1)
+    if diff.any():
+        j = int(np.argmax(diff))
+        raise ValueError(
+            f"{a} and {b} must share connectivity here, but {int(diff.sum())} faces differ "
+            f"(first: face {j}: {F_a[j].tolist()} vs {F_b[j].tolist()})"
+        )
+
+
+# --------------------------------------------------------------------------------------- I/O
+
+
+def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read positions and faces of an OBJ in file order (texture/normal indices are ignored,
+    so UV seams never split vertices). Polygons are fan-triangulated."""
+    verts: list[list[float]] = []
+    faces: list[list[int]] = []
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        for lineno, line in enumerate(fh, 1):
+            if line.startswith("v "):
+                parts = line.split()
+                if len(parts) < 4:
+                    raise ValueError(f"{path}:{lineno}: vertex line needs 3 coordinates: {line.strip()!r}")
+                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
+            elif line.startswith("f "):
+                idx = []
+                for tok in line.split()[1:]:
+                    k = int(tok.split("/")[0])
+                    idx.append(k - 1 if k > 0 else len(verts) + k)
+                if len(idx) < 3:
+                    raise ValueError(f"{path}:{lineno}: face with fewer than 3 vertices")
+                for t in range(1, len(idx) - 1):
+                    faces.append([idx[0], idx[t], idx[t + 1]])
+    return np.array(verts, dtype=np.float64).reshape(-1, 3), np.array(faces, dtype=np.int64).reshape(-1, 3)
+
+
+def _write_obj(path: Path, V: np.ndarray, F: np.ndarray) -> None:
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in V))
+        fh.write("".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F))
+
+
+def load_mesh(path: str | os.PathLike, validate: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Load a triangle mesh from .obj, .ply or .off keeping the file's vertex order.
+
+    OBJ is read by a small reader of its own that ignores texture and normal indices (trimesh
+    would split vertices at UV seams); PLY and OFF go through ``trimesh.load(process=False)``.
+
+    Args:
+        path: file path.
+        validate: run :func:`validate_mesh` and raise ``ValueError`` on problems.
+
+    Returns:
+        V: (n, 3) float64, F: (m, 3) int64.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no mesh file at {path}")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise ValueError(f"{path}: unsupported mesh format {suffix!r}; expected one of {MESH_SUFFIXES}")
+    if suffix == ".obj":
+        V, F = _read_obj(path)
+    else:
+        import trimesh
+
+        m = trimesh.load(path, process=False, force="mesh")
+        V = np.asarray(m.vertices, dtype=np.float64)
+        F = np.asarray(m.faces, dtype=np.int64)
+    if validate:
+        validate_mesh(V, F, name=str(path))
+    return V, F
+
+
+def save_mesh(path: str | os.PathLike, V, F) -> Path:
+    """Write a triangle mesh to .obj, .ply or .off (format from the suffix), vertex order kept."""
+    path = Path(path)
+    V, F = as_mesh_arrays(V, F, str(path))
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise ValueError(f"{path}: unsupported mesh format {suffix!r}; expected one of {MESH_SUFFIXES}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".obj":
+        _write_obj(path, V, F)
+    else:
+        import trimesh
+
+        trimesh.Trimesh(V, F, process=False).export(path)
+    return path

@@ -1,0 +1,430 @@
+r"""Discrete differential operators on triangle meshes, built on libigl, in float64.
+
+Sign convention: :func:`cotan_laplacian` returns the **positive semi-definite** cotangent
+Laplacian
+
+.. math:: L_{ik} = -\tfrac12(\cot\alpha_{ik} + \cot\beta_{ik}) \;(i \ne k), \qquad L_{ii} = -\sum_{k\ne i} L_{ik},
+
+i.e. ``L = -igl.cotmatrix(V, F)``, so that :math:`f^\top L f = \int_S |\nabla f|^2 \ge 0` and the
+generalised eigenvalues of :math:`L e = \lambda M e` are non-negative. The continuous operator it
+discretises is :math:`-\Delta` (on the unit sphere its eigenvalues approach :math:`l(l+1)`).
+
+Shapes: ``V (n, 3) float64``, ``F (m, 3) int64``; sparse matrices are ``scipy.sparse`` CSR.
+
+>>> import igl
+>>> V, F = icosphere(2)
+>>> L = cotan_laplacian(V, F)
+>>> bool(abs(L @ np.ones(len(V))).max() < 1e-12)   # constants are in the kernel
+True
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from pathlib import Path
+from typing import NamedTuple
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from .mesh import as_mesh_arrays, connected_components, face_areas, face_normals
+
+__all__ = [
+    "cotan_laplacian",
+    "mass_matrix",
+    "gradient_operator",
+    "face_areas",
+    "face_normals",
+    "face_frames",
+    "vertex_normals",
+    "vertex_frames",
+    "vertex_to_face",
+    "vertex_gradient_operator",
+    "Eigenbasis",
+    "compute_eigenbasis",
+    "eigenbasis",
+    "DiffusionOperators",
+    "compute_diffusion_operators",
+    "diffusion_operators",
+    "default_cache_dir",
+    "icosphere",
+]
+
+CACHE_VERSION = 1
+
+
+# ----------------------------------------------------------------------------- basic operators
+
+
+def cotan_laplacian(V, F) -> sp.csr_matrix:
+    """(n, n) positive semi-definite cotangent Laplacian ``L = -igl.cotmatrix(V, F)`` (see module doc)."""
+    V, F = as_mesh_arrays(V, F)
+    return sp.csr_matrix(-igl.cotmatrix(V, F))
+
+
+def mass_matrix(V, F, kind: str = "voronoi") -> sp.csr_matrix:
+    """(n, n) diagonal lumped mass matrix.
+
+    Args:
+        kind: ``"voronoi"`` (mixed Voronoi areas, Meyer et al. 2003; libigl's
+            ``MASSMATRIX_TYPE_VORONOI``) or ``"barycentric"`` (a third of each incident face's area).
+
+    The diagonal sums to the surface area in both cases.
+    """
+    V, F = as_mesh_arrays(V, F)
+    kinds = {"voronoi": igl.MASSMATRIX_TYPE_VORONOI, "barycentric": igl.MASSMATRIX_TYPE_BARYCENTRIC}
+    if kind not in kinds:
+        raise ValueError(f"mass_matrix: kind must be one of {sorted(kinds)}, got {kind!r}")
+    return sp.csr_matrix(igl.massmatrix(V, F, kinds[kind]))
+
+
+def gradient_operator(V, F) -> sp.csr_matrix:
+    """(3m, n) per-face gradient of piecewise-linear vertex functions (``igl.grad``).
+
+    Rows are stacked by coordinate: rows ``0..m-1`` are the x components of the gradient on each
+    face, rows ``m..2m-1`` the y components, rows ``2m..3m-1`` the z components. The gradient lies
+    in the face's plane. With ``A = diag(face areas)`` tiled three times,
+    ``G.T @ A @ G == cotan_laplacian(V, F)``.
+    """
+    V, F = as_mesh_arrays(V, F)
+    return sp.csr_matrix(igl.grad(V, F))
+
+
+def face_frames(V, F) -> np.ndarray:
+    """(m, 3, 3) orthonormal frame per face, rows ``(t1, t2, n)``: ``t1`` along the edge v0->v1,
+    ``n`` the unit normal, ``t2 = n x t1``."""
+    V, F = as_mesh_arrays(V, F)
+    n = face_normals(V, F)
+    e = V[F[:, 1]] - V[F[:, 0]]
+    t1 = e / np.linalg.norm(e, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack([t1, t2, n], axis=1)
+
+
+def vertex_normals(V, F) -> np.ndarray:
+    """(n, 3) unit vertex normals, area-weighted mean of incident face normals."""
+    V, F = as_mesh_arrays(V, F)
+    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # 2 * area * normal
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], c)
+    nrm = np.linalg.norm(N, axis=1, keepdims=True)
+    if (nrm == 0).any():
+        raise ValueError("vertex_normals: some vertices have no incident face of non-zero area")
+    return N / nrm
+
+
+def vertex_frames(V, F) -> np.ndarray:
+    """(n, 3, 3) orthonormal tangent frame per vertex, rows ``(t1, t2, n)``.
+
+    ``n`` is :func:`vertex_normals`; ``t1`` is the tangential part of the edge to one neighbour of
+    the vertex, chosen deterministically from ``F`` (falling back to a coordinate axis when that edge is
+    parallel to ``n``); ``t2 = n x t1``. The frame is an arbitrary but deterministic choice:
+    DiffusionNet's gradient features are equivariant to it.
+    """
+    V, F = as_mesh_arrays(V, F)
+    n = vertex_normals(V, F)
+    nb = np.full(len(V), -1, dtype=np.int64)
+    for k in range(3):
+        nb[F[:, k]] = F[:, (k + 1) % 3]
+    e = V[nb] - V
+    t1 = e - (e * n).sum(1, keepdims=True) * n
+    small = np.linalg.norm(t1, axis=1) < 1e-12 * np.linalg.norm(e, axis=1).clip(1e-300)
+    if small.any():
+        ax = np.eye(3)[np.argmin(np.abs(n[small]), axis=1)]
+        t1[small] = ax - (ax * n[small]).sum(1, keepdims=True) * n[small]
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack([t1, t2, n], axis=1)
+
+
+def vertex_to_face(F, values) -> np.ndarray:
+    """(m, ...) per-face values: the mean of the face's three vertex values ``values (n, ...)``."""
+    F = np.asarray(F, dtype=np.int64)
+    values = np.asarray(values)
+    return (values[F[:, 0]] + values[F[:, 1]] + values[F[:, 2]]) / 3.0
+
+
+def vertex_gradient_operator(V, F, frames: np.ndarray | None = None) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    r"""Per-vertex tangent gradient of a vertex function, as two (n, n) sparse matrices.
+
+    The gradient at a vertex is the area-weighted mean of the gradients (:func:`gradient_operator`)
+    on its incident faces, expressed in the vertex frame: ``grad_x @ f`` and ``grad_y @ f`` are its
+    components along ``frames[:, 0]`` and ``frames[:, 1]``. Exact for linear functions on a planar
+    mesh.
+
+    Returns:
+        (grad_x, grad_y): CSR float64 matrices.
+    """
+    V, F = as_mesh_arrays(V, F)
+    if frames is None:
+        frames = vertex_frames(V, F)
+    n, m = len(V), len(F)
+    G = gradient_operator(V, F)
+    A = face_areas(V, F)
+    rows = F.ravel()
+    cols = np.repeat(np.arange(m), 3)
+    W = sp.csr_matrix((np.repeat(A, 3), (rows, cols)), shape=(n, m))
+    W = sp.diags(1.0 / np.asarray(W.sum(1)).ravel()) @ W  # rows sum to one
+    Gx, Gy, Gz = (W @ G[d * m:(d + 1) * m] for d in range(3))
+    out = []
+    for a in range(2):
+        t = frames[:, a]
+        out.append(sp.csr_matrix(sp.diags(t[:, 0]) @ Gx + sp.diags(t[:, 1]) @ Gy + sp.diags(t[:, 2]) @ Gz))
+    return out[0], out[1]
+
+
+def icosphere(level: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Icosahedron subdivided ``level`` times (loop-free midpoint split) and projected on a sphere.
+
+    ``level`` 0..6 gives 12, 42, 162, 642, 2562, 10242, 40962 vertices.
+    """
+    if level < 0 or level > 8:
+        raise ValueError(f"icosphere: level must be in [0, 8], got {level}")
+    V, F = igl.icosahedron()
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    for _ in range(level):
+        V, F = igl.upsample(V, F)
+        V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    return np.ascontiguousarray(V * radius), np.ascontiguousarray(F, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------------- eigenbasis
+
+
+class Eigenbasis(NamedTuple):
+    """First ``k`` generalised eigenpairs of ``L e = lambda M e``.
+
+    evals: (k,) float64, ascending, >= 0 (up to round-off).
+    evecs: (n, k) float64, M-orthonormal (``evecs.T @ M @ evecs = I``), canonical signs.
+    """
+
+    evals: np.ndarray
+    evecs: np.ndarray
+
+
+def _canonical_signs(evecs: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Flip each eigenvector to its canonical sign (in place) and return it.
+
+    Rule: the mass-weighted third moment ``sum_i M_ii e_i^3`` is made positive (it is a property
+    of the function on the surface, so it survives vertex reordering and, approximately,
+    remeshing). Where it is too small to decide (``|m3| < 1e-8 * sum_i M_ii |e_i|^3``, e.g. an
+    odd mode of a symmetric shape), the entry of largest magnitude is made positive instead.
+    Eigenvectors inside a repeated eigenvalue are still only defined up to a rotation: code that
+    must be invariant to that (the spectral aggregator) handles it itself.
+    """
+    m3 = (mass[:, None] * evecs**3).sum(0)
+    scale = (mass[:, None] * np.abs(evecs) ** 3).sum(0)
+    s = np.sign(m3)
+    undecided = np.abs(m3) < 1e-8 * scale
+    if undecided.any():
+        idx = np.argmax(np.abs(evecs[:, undecided]), axis=0)
+        s[undecided] = np.sign(evecs[idx, np.flatnonzero(undecided)])
+    s[s == 0] = 1.0
+    evecs *= s
+    return evecs
+
+
+def compute_eigenbasis(V, F, k: int, max_tries: int = 4) -> Eigenbasis:
+    """First ``k`` eigenpairs of ``L e = lambda M e`` (cotangent L, Voronoi M), no caching.
+
+    Shift-invert Lanczos (``scipy.sparse.linalg.eigsh`` with ``sigma < 0``) converges in a few
+    iterations because the wanted eigenvalues are the smallest. When a factorisation or the
+    iteration fails, it retries with a larger (more negative) shift and more Lanczos vectors,
+    then falls back to a dense solve for small meshes.
+    """
+    V, F = as_mesh_arrays(V, F)
+    n = len(V)
+    if not 1 <= k <= n:
+        raise ValueError(f"eigenbasis: k must be in [1, n_vertices={n}], got {k}")
+    L = cotan_laplacian(V, F).tocsc()
+    Mv = np.asarray(mass_matrix(V, F).diagonal())
+    if (Mv <= 0).any():
+        raise ValueError("eigenbasis: some vertices have zero mass (unreferenced vertices or zero-area faces)")
+    M = sp.diags(Mv).tocsc()
+    area = Mv.sum()
+    evals = evecs = None
+    if n <= 600:
+        import scipy.linalg
+
+        w, U = scipy.linalg.eigh(L.toarray(), np.diag(Mv))
+        evals, evecs = w[:k], U[:, :k]
+    else:
+        # eigenvalues scale like 1/area; shift relative to that scale
+        sigma = -1e-3 / area
+        last_err: Exception | None = None
+        for attempt in range(max_tries):
+            try:
+                ncv = min(n, max(2 * k + 1, 20) + 10 * attempt)
+                evals, evecs = sla.eigsh(L, k=k, M=M, sigma=sigma, which="LM", ncv=ncv, tol=1e-10)
+                break
+            except (sla.ArpackNoConvergence, RuntimeError) as err:  # retry with another shift
+                last_err = err
+                sigma *= 10.0
+        else:
+            raise RuntimeError(f"eigenbasis: shift-invert failed after {max_tries} tries: {last_err}")
+    order = np.argsort(evals)
+    evals = np.asarray(evals[order], dtype=np.float64)
+    evecs = np.ascontiguousarray(evecs[:, order], dtype=np.float64)
+    # re-orthonormalise in the M inner product (ARPACK gives it up to round-off)
+    gram = evecs.T @ (Mv[:, None] * evecs)
+    Lc = np.linalg.cholesky(gram)
+    evecs = np.linalg.solve(Lc, evecs.T).T
+    return Eigenbasis(evals, _canonical_signs(evecs, Mv))
+
+
+def default_cache_dir() -> Path:
+    """Where operators are cached when no ``cache_dir`` is given:
+    ``$PANDAS_NB_CACHE`` if set, else ``$XDG_CACHE_HOME/pandas_nb`` (default ``~/.cache/pandas_nb``)."""
+    env = os.environ.get("PANDAS_NB_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "pandas_nb"
+
+
+def _content_key(kind: str, V: np.ndarray, F: np.ndarray, **params) -> str:
+    h = hashlib.sha256()
+    h.update(f"{kind}:v{CACHE_VERSION}:".encode())
+    h.update(str(V.shape).encode() + V.tobytes())
+    h.update(str(F.shape).encode() + F.tobytes())
+    h.update(repr(sorted(params.items())).encode())
+    return h.hexdigest()
+
+
+def _cache_path(cache_dir, key: str, kind: str) -> Path | None:
+    if cache_dir is False:
+        return None
+    root = default_cache_dir() if cache_dir is None else Path(cache_dir)
+    return root / f"{kind}-{key[:32]}.npz"
+
+
+def _cache_load(path: Path | None, key: str, expected: dict[str, tuple]) -> dict | None:
+    """Load a cached entry and verify it: stored key, array names, shapes and finiteness."""
+    if path is None or not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            out = {}
+            for name, shape in expected.items():
+                a = z[name]
+                if shape is not None and a.shape != shape:
+                    return None
+                if a.dtype.kind == "f" and not np.isfinite(a).all():
+                    return None
+                out[name] = a
+            for name in z.files:
+                if name not in out and name != "key":
+                    out[name] = z[name]
+            return out
+    except (OSError, ValueError, KeyError, EOFError) as err:  # corrupt file: recompute
+        warnings.warn(f"ignoring unreadable operator cache {path}: {err}", stacklevel=3)
+        return None
+
+
+def _cache_save(path: Path | None, key: str, arrays: dict) -> None:
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(tmp, key=np.array(key), **arrays)
+    os.replace(tmp, path)
+
+
+def eigenbasis(V, F, k: int, cache_dir: str | os.PathLike | None | bool = None) -> Eigenbasis:
+    """Cached :func:`compute_eigenbasis`.
+
+    The cache key is a SHA-256 of the float64 vertex bytes, the int64 face bytes, ``k`` and the
+    cache format version; the stored key, shapes and finiteness are re-checked on load (a
+    mismatching or corrupt file is recomputed and overwritten).
+
+    Args:
+        cache_dir: folder of the cache; ``None`` means :func:`default_cache_dir`, ``False`` disables it.
+    """
+    V, F = as_mesh_arrays(V, F)
+    key = _content_key("eig", V, F, k=k)
+    path = _cache_path(cache_dir, key, "eig")
+    hit = _cache_load(path, key, {"evals": (k,), "evecs": (len(V), k)})
+    if hit is not None:
+        return Eigenbasis(hit["evals"], hit["evecs"])
+    eb = compute_eigenbasis(V, F, k)
+    _cache_save(path, key, {"evals": eb.evals, "evecs": eb.evecs})
+    return eb
+
+
+# ------------------------------------------------------------------------ diffusion operators
+
+
+class DiffusionOperators(NamedTuple):
+    """Everything DiffusionNet needs on one mesh (all float64).
+
+    mass: (n,) Voronoi vertex areas. L: (n, n) CSR positive semi-definite cotangent Laplacian.
+    evals: (k,), evecs: (n, k) first eigenpairs of ``L e = lambda M e``.
+    grad_x, grad_y: (n, n) CSR tangent-gradient components in the vertex frames.
+    frames: (n, 3, 3) vertex frames, rows ``(t1, t2, n)``.
+    """
+
+    mass: np.ndarray
+    L: sp.csr_matrix
+    evals: np.ndarray
+    evecs: np.ndarray
+    grad_x: sp.csr_matrix
+    grad_y: sp.csr_matrix
+    frames: np.ndarray
+
+
+def compute_diffusion_operators(V, F, k: int) -> DiffusionOperators:
+    """Compute :class:`DiffusionOperators` (no caching)."""
+    V, F = as_mesh_arrays(V, F)
+    L = cotan_laplacian(V, F)
+    mass = np.asarray(mass_matrix(V, F).diagonal())
+    eb = compute_eigenbasis(V, F, k)
+    frames = vertex_frames(V, F)
+    gx, gy = vertex_gradient_operator(V, F, frames)
+    return DiffusionOperators(mass, L, eb.evals, eb.evecs, gx, gy, frames)
+
+
+def _csr_parts(name: str, A: sp.csr_matrix) -> dict:
+    A = sp.csr_matrix(A)
+    return {f"{name}_data": A.data, f"{name}_indices": A.indices, f"{name}_indptr": A.indptr}
+
+
+def _csr_from(z: dict, name: str, n: int) -> sp.csr_matrix:
+    return sp.csr_matrix((z[f"{name}_data"], z[f"{name}_indices"], z[f"{name}_indptr"]), shape=(n, n))
+
+
+def diffusion_operators(V, F, k: int, cache_dir: str | os.PathLike | None | bool = None) -> DiffusionOperators:
+    """Cached :func:`compute_diffusion_operators` (same cache rules as :func:`eigenbasis`)."""
+    V, F = as_mesh_arrays(V, F)
+    n = len(V)
+    key = _content_key("dop", V, F, k=k)
+    path = _cache_path(cache_dir, key, "dop")
+    hit = _cache_load(path, key, {"mass": (n,), "evals": (k,), "evecs": (n, k), "frames": (n, 3, 3)})
+    if hit is not None:
+        try:
+            return DiffusionOperators(
+                hit["mass"], _csr_from(hit, "L", n), hit["evals"], hit["evecs"],
+                _csr_from(hit, "gx", n), _csr_from(hit, "gy", n), hit["frames"],
+            )
+        except (KeyError, ValueError):
+            pass  # incomplete entry: recompute below
+    ops = compute_diffusion_operators(V, F, k)
+    _cache_save(
+        path, key,
+        {"mass": ops.mass, "evals": ops.evals, "evecs": ops.evecs, "frames": ops.frames,
+         **_csr_parts("L", ops.L), **_csr_parts("gx", ops.grad_x), **_csr_parts("gy", ops.grad_y)},
+    )
+    return ops
+
+
+def n_components(V, F) -> int:
+    """Number of connected components of the mesh."""
+    V, F = as_mesh_arrays(V, F)
+    return connected_components(F, len(V))[0]
