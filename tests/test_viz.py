@@ -1,0 +1,330 @@
+"""Tests of pandas_nb.viz: colours by shape, in-place buffer updates, camera fit, masks, static
+renderer, linked cameras and the widgets' kernel-side logic (no browser needed)."""
+import io
+
+import numpy as np
+import pytest
+
+from pandas_nb.operators import icosphere
+from pandas_nb.viz import (CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, face_mask,
+                           falloff_mask, part_mask, pca, plot, plot_row, render, render_row)
+from pandas_nb.viz.camera import fit_camera, project
+from pandas_nb.viz.colors import resolve_colors, scalars_to_rgb
+from pandas_nb.viz.mask import GeodesicDistance
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    V, F = icosphere(2)
+    return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------- colours
+def test_colors_by_shape(sphere):
+    V, F = sphere
+    n, m = len(V), len(F)
+    one = resolve_colors("red", n, m)
+    assert one.on == "vertices" and one.rgb.shape == (n, 3) and np.allclose(one.rgb, [1, 0, 0])
+    assert np.allclose(resolve_colors((0.0, 0.5, 1.0), n, m).rgb, [0, 0.5, 1])
+    per_v = np.random.default_rng(0).random((n, 3))
+    got = resolve_colors(per_v, n, m)
+    assert got.on == "vertices" and np.allclose(got.rgb, per_v, atol=1e-7)
+    per_f = np.random.default_rng(1).random((m, 3))
+    got = resolve_colors(per_f, n, m)
+    assert got.on == "faces" and np.allclose(got.rgb, per_f, atol=1e-7)
+    s = V[:, 2]
+    got = resolve_colors(s, n, m, cmap="viridis")
+    import matplotlib
+    ref = matplotlib.colormaps["viridis"]((s - s.min()) / (s.max() - s.min()))[:, :3]
+    assert got.on == "vertices" and np.allclose(got.rgb, ref, atol=1e-6)
+    got = resolve_colors(np.arange(m, dtype=float), n, m)
+    assert got.on == "faces" and np.allclose(got.rgb[0], matplotlib.colormaps["viridis"](0.0)[:3])
+
+
+def test_colors_errors(sphere):
+    V, F = sphere
+    n, m = len(V), len(F)
+    with pytest.raises(ValueError, match="does not match"):
+        resolve_colors(np.zeros(n + 1), n, m)
+    with pytest.raises(ValueError, match="fits neither"):
+        resolve_colors(np.zeros((n, 5)), n, m)
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        resolve_colors(np.full((n, 3), 2.0), n, m)
+    with pytest.raises(ValueError, match="colour matplotlib knows"):
+        resolve_colors("notacolour", n, m)
+    with pytest.raises(ValueError, match="NaN"):
+        scalars_to_rgb(np.array([0.0, np.nan]))
+    with pytest.raises(ValueError, match="does not match"):
+        plot(V, F, np.zeros(7))
+
+
+# ---------------------------------------------------------------------------- viewer
+def test_update_rewrites_same_buffer(sphere):
+    V, F = sphere
+    v = plot(V, F, V[:, 0])
+    pos, col = v.position_attribute, v.color_attribute
+    assert v.geometry.attributes["index"].array.shape == (3 * len(F),)
+    X = V * [1.0, 2.0, 0.5] + 0.1
+    v.update(vertices=X)
+    assert v.position_attribute is pos
+    assert v.position_attribute.array.dtype == np.float32
+    assert np.allclose(v.position_attribute.array, X, atol=1e-6)
+    v.update(colors=np.ones((len(V), 3)) * 0.25)
+    assert v.color_attribute is col and np.allclose(col.array, 0.25)
+    with pytest.raises(ValueError, match="shape"):
+        v.update(vertices=X[:-1])
+    with pytest.raises(ValueError, match="does not match"):
+        v.update(colors=np.zeros((len(F), 3)))     # the viewer colours vertices
+
+
+def test_per_face_viewer_unrolls(sphere):
+    V, F = sphere
+    rgb = np.random.default_rng(2).random((len(F), 3))
+    v = plot(V, F, rgb, flat=False)
+    assert v.colors_on == "faces" and "index" not in v.geometry.attributes
+    assert np.allclose(v.position_attribute.array, V[F].reshape(-1, 3), atol=1e-6)
+    assert np.allclose(v.color_attribute.array[3:6], rgb[1], atol=1e-6)
+    normal = v.geometry.attributes["normal"]
+    v.update(vertices=2 * V)
+    assert v.geometry.attributes["normal"] is normal
+    assert np.allclose(v.position_attribute.array, 2 * V[F].reshape(-1, 3), atol=1e-5)
+    import igl
+    ref = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
+    assert np.allclose(normal.array, ref[F].reshape(-1, 3), atol=1e-5)
+    assert np.allclose(normal.array, V[F].reshape(-1, 3), atol=0.1)       # unit sphere: ~positions
+
+
+def test_camera_sees_bounding_box(sphere):
+    V, F = sphere
+    V = V * [3.0, 1.0, 0.5] + [10.0, -2.0, 4.0]
+    for aspect in (0.5, 1.0, 2.0):
+        for elev, azim in [(0, 0), (15, 30), (80, -120)]:
+            cam = fit_camera(V, fov=30, aspect=aspect, elev=elev, azim=azim)
+            lo, hi = V.min(0), V.max(0)
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])])
+            ndc = project(corners, cam)
+            assert np.all(np.abs(ndc[:, :2]) <= 1.0) and np.all(ndc[:, 2] > cam.near)
+            assert np.all(ndc[:, 2] < cam.far)
+            # and the object is not tiny: the projected box spans a good part of the picture
+            assert np.ptp(ndc[:, 0]) > 0.5 or np.ptp(ndc[:, 1]) > 0.5
+    v = plot(V, F)
+    assert np.allclose(v.controls.target, 0.5 * (V.min(0) + V.max(0)))
+
+
+def test_linked_cameras_share_camera(sphere):
+    V, F = sphere
+    row = plot_row([(V, F), (V + [3, 0, 0], F), (2 * V, F)], titles=["a", "b", "c"])
+    cams = {id(v.renderer.camera) for v in row.viewers}
+    assert len(cams) == 1 and row.viewers[0].renderer.camera is row.camera
+    assert all(np.allclose(v.controls.target, row.viewers[0].controls.target) for v in row.viewers)
+    cam = row.camera._pandas_fit
+    allV = np.concatenate([V, V + [3, 0, 0], 2 * V])
+    assert np.all(np.abs(project(allV, cam)[:, :2]) <= 1.0)
+    unlinked = plot_row([(V, F), (V, F)], link_cameras=False)
+    assert unlinked[0].camera is not unlinked[1].camera
+    row.wireframe_box.value = True
+    assert all(v.wire.visible for v in row.viewers)
+
+
+# ---------------------------------------------------------------------------- masks
+def test_part_and_face_masks():
+    labels = np.array([0, 0, 1, 2, 1])
+    assert part_mask(labels, [1]).tolist() == [0, 0, 1, 0, 1]
+    assert part_mask(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
+    F = np.array([[0, 1, 2], [2, 3, 4]])
+    assert np.allclose(face_mask(F, part_mask(labels, [1])), [1 / 3, 2 / 3])
+    with pytest.raises(ValueError, match="integer"):
+        part_mask(labels.astype(float), [1])
+
+
+def test_falloff_monotone_and_limits():
+    d = np.linspace(0, 3, 301)
+    m = falloff_mask(d, radius=1.0, falloff=1.0)
+    assert np.all(np.diff(m) <= 1e-15) and m[0] == 1 and m[-1] == 0
+    assert np.all(m[d <= 1.0] == 1) and np.all(m[d >= 2.0] == 0)
+    assert 0 < m[150] < 1 and np.isclose(falloff_mask(np.array([1.5]), 1.0, 1.0)[0], 0.5)
+    assert np.array_equal(falloff_mask(d, 1.0, 0.0), (d <= 1.0).astype(float))
+    with pytest.raises(ValueError, match=">= 0"):
+        falloff_mask(d, -1.0)
+
+
+def test_geodesic_ball_matches_exact_and_sphere(sphere):
+    import igl
+    V, F = icosphere(3)
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    heat = GeodesicDistance(V, F, "heat")(0)
+    exact = igl.exact_geodesic(V, F, VS=np.array([0]), VT=np.arange(len(V)))
+    great_circle = np.arccos(np.clip(V @ V[0], -1, 1))         # unit sphere, analytic
+    assert np.abs(exact - great_circle).max() < 0.02
+    assert np.abs(heat - exact).max() < 0.1 * np.pi
+    r = 0.8
+    ball_heat, ball_exact = falloff_mask(heat, r), falloff_mask(exact, r)
+    assert np.mean(ball_heat != ball_exact) < 0.05
+    assert np.allclose(GeodesicDistance(V, F, "exact")(0), exact)
+
+
+def test_mask_editor_maths_and_save(tmp_path, sphere):
+    V, F = icosphere(3)
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    labels = (V[:, 1] > 0.3).astype(np.int64) + (V[:, 1] > 0.7)
+    ed = MaskEditor(V, F, labels, ["low", "mid", "top"], radius=0.5, falloff=0.0)
+    assert ed.mask_vertices.shape == (len(V),) and ed.mask_vertices.max() == 0
+    seen = []
+    ed.on_change(lambda e: seen.append(e.mask_faces.mean()))
+    ed.part_boxes[2].value = True
+    assert np.array_equal(ed.mask_vertices, (labels == 2).astype(float))
+    ed.select_parts([])
+    ed.set_center(5)
+    ref = (ed.geodesic(5) <= 0.5).astype(float)
+    assert np.array_equal(ed.mask_vertices, ref)
+    assert np.allclose(ed.mask_faces, ref[F].mean(1))
+    n_binary = ed.mask_vertices.sum()
+    ed.falloff_slider.value = 0.3
+    assert ed.mask_vertices.sum() > n_binary and ed.mask_vertices.max() == 1.0
+    assert len(seen) >= 3
+    # shown as colour: masked vertices are red-ish
+    rgb = ed.viewer.color_attribute.array
+    assert rgb[5, 0] > 0.8 and rgb[5, 1] < 0.3
+    path = ed.save(tmp_path / "mask.npy")
+    loaded = np.load(path)
+    assert loaded.shape == (len(F),) and loaded.dtype == np.float32
+    assert np.allclose(loaded, ed.mask_faces, atol=1e-7)
+    with pytest.raises(ValueError, match=".npy"):
+        ed.save(tmp_path / "mask.txt")
+    with pytest.raises(ValueError, match="unknown part"):
+        ed.select_parts(["nose"])
+
+
+def test_mask_editor_pick_sets_nearest_corner():
+    V, F = icosphere(2)
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    ed = MaskEditor(V, F)
+    face = 7
+    p = 0.8 * V[F[face, 1]] + 0.1 * V[F[face, 0]] + 0.1 * V[F[face, 2]]
+    ed.picker.faceIndex = face
+    ed.picker.point = p.tolist()
+    assert ed.center == F[face, 1] and ed.mask_vertices[F[face, 1]] == 1.0
+
+
+# ---------------------------------------------------------------------------- widgets
+def test_player_frames_and_decoder(sphere):
+    V, F = sphere
+    K = 5
+    frames = np.stack([V * (1 + t) for t in np.linspace(0, 1, K)])
+    p = InterpolationPlayer(V, F, frames=frames)
+    p.t_slider.value = 0.5
+    assert p.play.value == 2
+    assert np.allclose(p.viewer.position_attribute.array, frames[2], atol=1e-6)
+    p.play.value = 4
+    assert np.isclose(p.t_slider.value, 1.0)
+    assert np.allclose(p.viewer.position_attribute.array, frames[4], atol=1e-6)
+
+    calls = []
+
+    def decode(t):
+        calls.append(t)
+        return V * (1 + t)
+
+    q = InterpolationPlayer(V, F, decode=decode, n_steps=11, lookahead=2)
+    q.t_slider.value = 0.3
+    assert np.allclose(q.viewer.position_attribute.array, V * 1.3, atol=1e-6)
+    q.precompute(progress=False)
+    assert q.n_cached == 11 and len(calls) == len(set(calls)) == 11   # each t decoded once
+    q.close()
+    with pytest.raises(ValueError, match="exactly one"):
+        InterpolationPlayer(V, F)
+    with pytest.raises(ValueError, match="returned shape"):
+        InterpolationPlayer(V, F, decode=lambda t: V[:-1], lookahead=0)
+
+
+def test_pose_mixer_calls_mix(sphere):
+    V, F = sphere
+    seen = []
+
+    def mix(assignment):
+        seen.append(dict(assignment))
+        s = 1.0 + 0.5 * (assignment["top"] == "big") + 0.25 * (assignment["bottom"] == "big")
+        return V * s
+
+    pm = PoseMixer(V, F, mix, regions=["top", "bottom"], targets=["big", "small"])
+    assert seen[-1] == {"top": None, "bottom": None}
+    pm.dropdowns["top"].value = "big"
+    assert seen[-1] == {"top": "big", "bottom": None}
+    assert np.allclose(pm.viewer.position_attribute.array, 1.5 * V, atol=1e-6)
+    pm.set(bottom="big", top=None)
+    assert np.allclose(pm.vertices, 1.25 * V)
+    with pytest.raises(ValueError, match="unknown region"):
+        pm.set(nose="big")
+
+
+def test_pca_and_code_explorer(sphere):
+    V, F = sphere
+    rng = np.random.default_rng(3)
+    true_dirs = np.linalg.qr(rng.normal(size=(6, 2)))[0].T      # (2, 6) orthonormal
+    Z = 4.0 + (rng.normal(size=(400, 2)) * [3.0, 1.0]) @ true_dirs
+    mean, D, sd = pca(Z, 2)
+    assert np.allclose(np.abs(D @ true_dirs.T), np.eye(2), atol=0.05)
+    assert np.allclose(sd, [3.0, 1.0], rtol=0.15) and np.allclose(D @ D.T, np.eye(2))
+    basis = rng.normal(size=(6, len(V), 3)) * 0.01
+    decode = lambda z: V + np.tensordot(z - mean, basis, axes=1)
+    ex = CodeExplorer(V, F, decode, mean, D, sd)
+    assert np.allclose(ex.vertices, V)
+    ex.sliders[0].value = 2.0
+    assert np.allclose(ex.code, mean + 2.0 * sd[0] * D[0])
+    assert np.allclose(ex.viewer.position_attribute.array, decode(ex.code), atol=1e-6)
+    ex.set(np.zeros(2))
+    assert np.allclose(ex.code, mean)
+
+
+def test_fallback_png_in_bundle(sphere):
+    V, F = sphere
+    bundle = plot(V, F)._repr_mimebundle_()
+    assert "application/vnd.jupyter.widget-view+json" in bundle and "image/png" in bundle
+    assert "image/png" not in plot(V, F, static_fallback=False)._repr_mimebundle_()
+
+
+# ---------------------------------------------------------------------------- static
+def _png_pixels(png):
+    import matplotlib.image as mpimg
+    return mpimg.imread(io.BytesIO(png), format="png")[..., :3]
+
+
+def test_static_render_draws(sphere):
+    V, F = sphere
+    png = render(V, F, V[:, 1], size=(2, 2), dpi=50)
+    img = _png_pixels(png)
+    assert img.shape == (100, 100, 3)
+    drawn = np.any(np.abs(img - 1.0) > 0.02, axis=2)
+    # a sphere filling ~the frame (4% padding): disc of radius ~0.46 * 100 px
+    assert 0.45 < drawn.mean() < 0.8
+    assert not drawn[0, 0] and drawn[50, 50]
+    row = _png_pixels(render_row([(V, F), (V, F, "red")], titles=["a", "b"], size=(2, 2), dpi=50))
+    assert row.shape == (100, 200, 3)
+    right = row[:, 100:]
+    assert np.mean((right[..., 0] > 0.3) & (right[..., 1] < 0.1)) > 0.3      # red disc
+
+
+def test_static_shading_follows_light(sphere):
+    from pandas_nb.viz.static import shade
+    V, F = sphere
+    rgb = np.ones((len(V), 3))
+    c = shade(V, F, rgb, "vertices", elev=0, azim=0, light=(0, 0, 1), ambient=0.0, diffuse=1.0)
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    assert np.allclose(c[:, 0], np.abs(n[:, 2]))
+
+
+def test_jacobian_interpolation_rotates_rigidly(sphere):
+    from scipy.spatial.transform import Rotation
+
+    from pandas_nb.viz.decoders import JacobianInterpolation, linear_interpolation
+    V, F = sphere
+    V = V * [2.0, 1.0, 0.5]
+    R = Rotation.from_rotvec([0, 0, np.radians(120)]).as_matrix()
+    interp = JacobianInterpolation(V, V @ R.T, F)
+    half = Rotation.from_rotvec([0, 0, np.radians(60)]).as_matrix()
+    assert np.abs(interp(0.5) - V @ half.T).max() < 1e-8          # halfway rotation, no shrinking
+    assert np.abs(interp(1.0) - V @ R.T).max() < 1e-8
+    lin = linear_interpolation(V, V @ R.T)(0.5)
+    assert np.abs(lin - V @ half.T).max() > 0.5                    # the naive blend collapses
