@@ -100,14 +100,12 @@ def test_camera_sees_bounding_box(sphere):
     for aspect in (0.5, 1.0, 2.0):
         for elev, azim in [(0, 0), (15, 30), (80, -120)]:
             cam = fit_camera(V, fov=30, aspect=aspect, elev=elev, azim=azim)
-            lo, hi = V.min(0), V.max(0)
-            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                for z in (lo[2], hi[2])])
-            ndc = project(corners, cam)
+            ndc = project(V, cam)                 # every vertex in the picture and clip range
             assert np.all(np.abs(ndc[:, :2]) <= 1.0) and np.all(ndc[:, 2] > cam.near)
             assert np.all(ndc[:, 2] < cam.far)
-            # and the object is not tiny: the projected box spans a good part of the picture
-            assert np.ptp(ndc[:, 0]) > 0.5 or np.ptp(ndc[:, 1]) > 0.5
+            # looking at the bounding-box centre, and the object is not tiny
+            assert np.allclose(project(cam.target[None], cam)[0, :2], 0, atol=1e-12)
+            assert max(np.ptp(ndc[:, 0]), np.ptp(ndc[:, 1])) > 0.5
     v = plot(V, F)
     assert np.allclose(v.controls.target, 0.5 * (V.min(0) + V.max(0)))
 

@@ -49,11 +49,12 @@ def bounding_box(V):
     return np.stack([V.min(0), V.max(0)])
 
 
-def fit_camera(V, fov=30.0, aspect=1.0, elev=15.0, azim=30.0, margin=1.1):
+def fit_camera(V, fov=30.0, aspect=1.0, elev=15.0, azim=30.0, margin=1.05):
     """Place a perspective camera so that the bounding box of ``V`` is in view.
 
-    The box's circumscribed sphere (radius r = half the diagonal) fits in the narrower of the
-    vertical and horizontal fields of view: distance = margin * r / sin(fov_min / 2).
+    The camera looks at the centre c of the bounding box; the sphere around c through the
+    farthest point (radius r = max |V_i - c|) fits in the narrower of the vertical and horizontal
+    fields of view: distance = margin * r / sin(fov_min / 2). So every point is in view.
 
     Args:
         V: (n, 3) points (or several meshes stacked).
@@ -73,7 +74,7 @@ def fit_camera(V, fov=30.0, aspect=1.0, elev=15.0, azim=30.0, margin=1.1):
         raise ValueError(f"margin must be >= 1, got {margin}")
     lo, hi = bounding_box(V)
     center = 0.5 * (lo + hi)
-    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-9)
+    radius = max(float(np.linalg.norm(np.asarray(V, dtype=np.float64) - center, axis=1).max()), 1e-9)
     half_v = np.radians(fov) / 2
     half_h = np.arctan(aspect * np.tan(half_v))
     dist = margin * radius / np.sin(min(half_v, half_h))

@@ -95,9 +95,11 @@ class Viewer:
         self.mesh = p3.Mesh(geometry=self.geometry, material=material)
         self.wire = p3.Mesh(geometry=self.geometry, visible=bool(wireframe),
                             material=p3.MeshBasicMaterial(color=wire_color, wireframe=True))
-        lights = [p3.AmbientLight(color="#ffffff", intensity=0.55),
-                  p3.DirectionalLight(color="#ffffff", position=[3, 5, 4], intensity=0.6),
-                  p3.DirectionalLight(color="#ffffff", position=[-4, -2, -3], intensity=0.3)]
+        # hemisphere lights only: pythreejs 2.4.2's DirectionalLight and PointLight log
+        # "Error setting state: t.on is not a function" in the browser (their shadow/target models)
+        lights = [p3.AmbientLight(color="#ffffff", intensity=0.3),
+                  p3.HemisphereLight(color="#ffffff", groundColor="#303030", position=[0.4, 1.0, 0.7],
+                                     intensity=0.9)]
         self.scene = p3.Scene(children=[self.mesh, self.wire, *lights], background=background)
         if camera is None:
             camera = make_camera(self.V, width / height, elev=elev, azim=azim, fov=fov)

@@ -1,0 +1,358 @@
+"""Real-browser test of the widget notebooks: JupyterLab + headless Chromium through Playwright.
+
+For every notebook under ``notebooks/`` that displays widgets (it imports ``pandas_nb.viz`` or has
+widget outputs) the test opens it in JupyterLab, runs all cells and asserts that
+
+- no cell raised and no output shows a widget error ("Click to show javascript error", "Error
+  displaying widget"), and the browser console has no error from our code (widgets, three.js),
+- every visible 3D canvas draws: a sizeable fraction of its pixels differ from the background,
+- dragging each slider handle changes the drawn pixels of some 3D view,
+- setting each slider's value from the kernel changes the drawn pixels of some 3D view.
+
+Screenshots go to ``artifacts/browser/`` (gitignored). The browser is Debian's ``chromium``
+(``/usr/bin/chromium``); where it or the Python ``playwright`` package is missing the test is
+skipped with the reason, except under CI (``CI=true``), where that is a failure.
+
+Notes on the set-up (see shared BROWSER notes): Jupyter's config/data/runtime/IPython dirs live in
+a temporary folder; the server runs with ``--allow-root`` on a free port, no token, the notebook's
+windowing off (so every output is laid out), and ``PYTHONPATH`` starting with the repository root
+so the kernel imports this checkout whether or not the package is pip-installed.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(600)]
+
+REPO = Path(__file__).resolve().parents[1]
+ARTIFACTS = REPO / "artifacts" / "browser"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+WIDGET_ERRORS = ("Click to show javascript error", "Error displaying widget",
+                 "Failed to load model class", "can not be instantiated")
+# console messages from our stack: widget manager, pythreejs / three.js, WebGL
+# Every console error fails the test except these, which come from the page around our widgets.
+# (pythreejs' DirectionalLight/PointLight log "Error setting state: t.on is not a function", one of
+# the errors this catches; the viewers use hemisphere lights for that reason.)
+CONSOLE_NOISE = ("favicon", "Failed to load resource: the server responded with a status of 404")
+DRAWN_FRACTION = 0.05      # a view must colour at least this fraction of its pixels
+CHANGED_FRACTION = 0.005   # a slider move must change at least this fraction of some view's pixels
+
+
+def widget_notebooks():
+    """Notebooks under notebooks/ that display widgets (import pandas_nb.viz or hold widget outputs)."""
+    found = []
+    for path in sorted((REPO / "notebooks").glob("*.ipynb")):
+        text = path.read_text(encoding="utf-8")
+        if "pandas_nb.viz" in text or "from pandas_nb import viz" in text or \
+                "application/vnd.jupyter.widget-view+json" in text:
+            found.append(path)
+    return found
+
+
+def _missing(reason):
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"{reason} (CI=true: the browser test must run in CI)")
+    pytest.skip(reason)
+
+
+def _chromium():
+    for candidate in (os.environ.get("PANDAS_NB_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium")):
+        if candidate and Path(candidate).exists():
+            return candidate
+    return None
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _http(url, method="GET", timeout=5):
+    req = urllib.request.Request(url, method=method)
+    with urllib.request.urlopen(req, timeout=timeout) as r:
+        body = r.read()
+    return json.loads(body) if body else None
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """A JupyterLab server on a free localhost port rooted at the repository; yields its URL."""
+    exe = _chromium()
+    if exe is None:
+        _missing("chromium not found (install the Debian package: apt-get install -y chromium)")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        _missing("the Python package playwright is not installed")
+    try:
+        import jupyterlab  # noqa: F401
+    except ImportError:
+        _missing("jupyterlab is not installed")
+    home = tmp_path_factory.mktemp("jupyter")
+    env = dict(os.environ)
+    for var, sub in [("JUPYTER_CONFIG_DIR", "config"), ("JUPYTER_DATA_DIR", "data"),
+                     ("JUPYTER_RUNTIME_DIR", "runtime"), ("IPYTHONDIR", "ipython"),
+                     ("JUPYTERLAB_SETTINGS_DIR", "settings"), ("JUPYTERLAB_WORKSPACES_DIR", "workspaces")]:
+        (home / sub).mkdir()
+        env[var] = str(home / sub)
+    # lay out every cell (no windowing), never autosave (the committed notebooks keep their
+    # outputs), no news pop-up over the page
+    for plugin, values in [("notebook-extension/tracker", {"windowingMode": "none"}),
+                           ("docmanager-extension/plugin", {"autosave": False}),
+                           ("apputils-extension/notification", {"fetchNews": "false"})]:
+        folder, name = plugin.split("/")
+        path = home / "settings" / "@jupyterlab" / folder
+        path.mkdir(parents=True, exist_ok=True)
+        (path / f"{name}.jupyterlab-settings").write_text(json.dumps(values))
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env.setdefault("PANDAS_NB_FAST", "1")
+    env["MPLBACKEND"] = "Agg"
+    port = _free_port()
+    cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}",
+           "--ServerApp.ip=127.0.0.1", "--ServerApp.token=", "--ServerApp.password=",
+           "--ServerApp.disable_check_xsrf=True", "--LabApp.expose_app_in_browser=True",
+           f"--ServerApp.root_dir={REPO}", "--ServerApp.open_browser=False"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-root")
+    log = open(home / "server.log", "wb")
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.time() + 60
+    while True:
+        try:
+            _http(url + "/api/status")
+            break
+        except OSError:
+            if proc.poll() is not None or time.time() > deadline:
+                proc.kill()
+                log.close()
+                raise RuntimeError("JupyterLab did not start:\n" + (home / "server.log").read_text()[-3000:])
+            time.sleep(0.5)
+    try:
+        yield {"url": url, "chromium": exe, "log": home / "server.log"}
+    finally:
+        try:
+            for s in _http(url + "/api/sessions") or []:
+                _http(f"{url}/api/sessions/{s['id']}", method="DELETE")
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5)
+            log.close()
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            shutil.copy(home / "server.log", ARTIFACTS / "jupyter-server.log")
+
+
+@pytest.fixture(scope="module")
+def browser(lab):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=lab["chromium"], args=CHROMIUM_ARGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+# ---------------------------------------------------------------------------- pixels
+def _pixels(png):
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def drawn_fraction(img):
+    """Fraction of pixels that differ from the background (the colour of the corners)."""
+    corners = np.stack([img[0, 0], img[0, -1], img[-1, 0], img[-1, -1]])
+    bg = np.median(corners, axis=0)
+    return float(np.mean(np.abs(img - bg).max(axis=2) > 12))
+
+
+def changed_fraction(a, b):
+    """Fraction of pixels that differ between two screenshots of the same element."""
+    if a.shape != b.shape:
+        return 1.0
+    return float(np.mean(np.abs(a - b).max(axis=2) > 12))
+
+
+# ---------------------------------------------------------------------------- JupyterLab helpers
+JS_READY = """() => {
+  const app = window.jupyterapp; if (!app) return false;
+  const w = app.shell.currentWidget;
+  if (!w || !w.sessionContext || !w.sessionContext.session || !w.sessionContext.session.kernel) return false;
+  return w.sessionContext.session.kernel.connectionStatus === 'connected' && w.content && w.content.widgets.length > 0;
+}"""
+JS_DONE = """() => {
+  const w = window.jupyterapp.shell.currentWidget;
+  const k = w.sessionContext.session.kernel;
+  const code = w.content.widgets.filter(c => c.model.type === 'code');
+  return k.status === 'idle' && code.every(c => c.model.executionCount !== null && !c.hasClass('jp-mod-pending'));
+}"""
+JS_ERRORS = """() => {
+  const w = window.jupyterapp.shell.currentWidget;
+  const errs = [];
+  w.content.widgets.forEach((c, i) => {
+    if (c.model.type !== 'code') return;
+    const outs = c.model.outputs.toJSON();
+    outs.forEach(o => { if (o.output_type === 'error') errs.push(`cell ${i}: ${o.ename}: ${o.evalue}`); });
+  });
+  return errs;
+}"""
+JS_EXEC = """async (code) => {
+  const k = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
+  const fut = k.requestExecute({code: code, silent: false, store_history: false});
+  let text = '';
+  fut.onIOPub = (msg) => {
+    if (msg.header.msg_type === 'stream' && msg.content.name === 'stdout') text += msg.content.text;
+    if (msg.header.msg_type === 'error') text += 'ERROR ' + msg.content.ename + ': ' + msg.content.evalue;
+  };
+  await fut.done;
+  return text;
+}"""
+PY_SLIDERS = """
+import ipywidgets as _w, json as _j
+from ipywidgets.widgets.widget import _instances as _inst
+_sl = sorted((x for x in list(_inst.values()) if isinstance(x, (_w.FloatSlider, _w.IntSlider))
+              and x.comm is not None), key=lambda x: x.model_id)
+print(_j.dumps([x.model_id for x in _sl]))
+"""
+PY_SET = """
+from ipywidgets.widgets.widget import _instances as _inst
+_x = _inst[{mid!r}]
+_x.value = type(_x.value)(_x.min + (0.8 if (_x.value - _x.min) < 0.5 * (_x.max - _x.min) else 0.2) * (_x.max - _x.min))
+print(_x.value)
+"""
+
+
+def _canvases(page):
+    return page.locator("div.jupyter-widget.jupyter-threejs canvas >> visible=true")
+
+
+def _shots(page):
+    loc = _canvases(page)
+    shots = []
+    for i in range(loc.count()):
+        el = loc.nth(i)
+        el.scroll_into_view_if_needed()
+        shots.append(_pixels(el.screenshot()))
+    return shots
+
+
+def _wait_change(page, before, timeout=8.0):
+    """Poll the canvases until some view changed by CHANGED_FRACTION; return the largest change."""
+    deadline = time.time() + timeout
+    best = 0.0
+    while time.time() < deadline:
+        page.wait_for_timeout(400)
+        after = _shots(page)
+        best = max(changed_fraction(a, b) for a, b in zip(before, after)) if after else 0.0
+        if best >= CHANGED_FRACTION:
+            break
+    return best
+
+
+@pytest.mark.parametrize("notebook", widget_notebooks(), ids=lambda p: p.name)
+def test_notebook_widgets_render_and_respond(lab, browser, notebook):
+    name = notebook.stem
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = ctx.new_page()
+    console = []
+    page.on("console", lambda m: console.append((m.type, m.text)))
+    page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
+    try:
+        rel = notebook.relative_to(REPO).as_posix()
+        page.goto(f"{lab['url']}/lab/tree/{rel}?reset", wait_until="domcontentloaded")
+        page.wait_for_function(JS_READY, timeout=90_000, polling=500)
+        page.evaluate("() => window.jupyterapp.commands.execute('notebook:clear-all-cell-outputs')")
+        page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+        page.wait_for_timeout(1000)
+        page.wait_for_function(JS_DONE, timeout=240_000, polling=500)
+        page.wait_for_timeout(2500)           # let the widget views render
+        page.screenshot(path=str(ARTIFACTS / f"{name}_full.png"), full_page=True)
+
+        errors = page.evaluate(JS_ERRORS)
+        assert not errors, f"cells raised: {errors}"
+        body = page.locator(".jp-Notebook").inner_text()
+        shown = [e for e in WIDGET_ERRORS if e in body]
+        assert not shown, f"widget errors in the outputs: {shown}"
+
+        canvases = _canvases(page)
+        n = canvases.count()
+        assert n > 0, "no visible 3D canvas"
+        shots = _shots(page)
+        for i, img in enumerate(shots):
+            from PIL import Image
+
+            Image.fromarray(img.astype(np.uint8)).save(ARTIFACTS / f"{name}_view{i}.png")
+            frac = drawn_fraction(img)
+            assert frac > DRAWN_FRACTION, f"3D view {i} draws only {100 * frac:.1f}% non-background pixels"
+
+        # drag every slider handle
+        handles = page.locator(".noUi-handle >> visible=true")
+        n_handles = handles.count()
+        assert n_handles > 0, "no slider in a widget notebook"
+        drags = []
+        for i in range(n_handles):
+            h = handles.nth(i)
+            h.scroll_into_view_if_needed()
+            box = h.bounding_box()
+            track = h.locator("xpath=ancestor::div[contains(@class,'noUi-target')]").bounding_box()
+            x0, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            left = x0 - track["x"] < 0.5 * track["width"]
+            x1 = track["x"] + (0.75 if left else 0.25) * track["width"]
+            before = _shots(page)
+            page.mouse.move(x0, y)
+            page.mouse.down()
+            page.mouse.move((x0 + x1) / 2, y, steps=4)
+            page.mouse.move(x1, y, steps=4)
+            page.mouse.up()
+            change = _wait_change(page, before)
+            drags.append(change)
+            page.screenshot(path=str(ARTIFACTS / f"{name}_drag{i}.png"))
+            assert change >= CHANGED_FRACTION, \
+                f"dragging slider {i} changed only {100 * change:.2f}% of the pixels of any 3D view"
+
+        # set every slider from the kernel
+        out = page.evaluate(JS_EXEC, PY_SLIDERS)
+        ids = json.loads(out.strip().splitlines()[-1])
+        assert len(ids) >= n_handles, f"kernel knows {len(ids)} sliders, page shows {n_handles}"
+        for i, mid in enumerate(ids):
+            before = _shots(page)
+            res = page.evaluate(JS_EXEC, PY_SET.format(mid=mid))
+            assert "ERROR" not in res, res
+            change = _wait_change(page, before)
+            page.screenshot(path=str(ARTIFACTS / f"{name}_kernel{i}.png"))
+            assert change >= CHANGED_FRACTION, \
+                f"setting slider {mid} from the kernel changed only {100 * change:.2f}% of the pixels"
+
+        ours = [(t, m) for t, m in console if t in ("error", "pageerror")
+                and not any(k in m for k in CONSOLE_NOISE)]
+        assert not ours, f"console errors: {ours[:5]}"
+    finally:
+        (ARTIFACTS / f"{name}_console.log").write_text("\n".join(f"[{t}] {m}" for t, m in console))
+        try:
+            page.evaluate("() => window.jupyterapp && window.jupyterapp.shell.currentWidget && "
+                          "window.jupyterapp.shell.currentWidget.sessionContext.shutdown()")
+        except Exception as err:  # the page may already be gone; the server fixture deletes sessions
+            print(f"kernel shutdown from the page failed: {err}")
+        ctx.close()
