@@ -1,1 +1,38 @@
-"""data_synth: procedural articulated shape families (hand, body, face) with ground truth."""
+"""data_synth: procedural articulated shape families (hand, body, face) with ground truth.
+
+Main entry points (see :mod:`data_synth.api`):
+
+- :func:`make_template` ``(family, faces=None, identity=None) -> Template`` with ``V (n,3)``,
+  ``F (m,3)``, ``weights (n,J)``, ``labels (n,)``, ``part_names``, ``dof_names``, ``limits (P,2)``;
+  ``Template.pose(params (P,) or (B,P)) -> (n,3) or (B,n,3)``.
+- :func:`sample_poses` ``(template, n, rng) -> (n,P)``; :func:`sequence` ``(template, name, frames)``;
+  :func:`partial_pose` ``(template, params, parts)``; :func:`scan` ``(template, params, seed)``.
+- :func:`make_dataset` ``(family, n, seed, out)`` writes the dataset folder read by
+  :func:`pandas_nb.dataset.load_dataset`; the CLI is ``python -m data_synth make``.
+"""
+
+from .api import (
+    FAMILIES,
+    default_faces,
+    family_spec,
+    make_template,
+    motion_names,
+    partial_pose,
+    sample_poses,
+    self_intersects,
+    sequence,
+    sequence_params,
+    template_report,
+)
+from .families import sample_identity
+from .template import Dof, Template
+
+__all__ = [
+    "FAMILIES", "Dof", "Template", "default_faces", "family_spec", "make_template", "motion_names",
+    "partial_pose", "sample_identity", "sample_poses", "self_intersects", "sequence", "sequence_params",
+    "template_report",
+]
+from .dataset import make_dataset  # noqa: E402
+from .scan import scan  # noqa: E402
+
+__all__ += ["make_dataset", "scan"]

@@ -1,0 +1,197 @@
+"""Public generator API: templates, random poses, named motions, partial poses.
+
+>>> import numpy as np, data_synth
+>>> T = data_synth.make_template("hand", faces=600)
+>>> P = data_synth.sample_poses(T, 4, np.random.default_rng(0))
+>>> T.pose(P).shape == (4, len(T.V), 3)
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import families
+from .remesh import mesh_implicit, topology_report
+from .skinning import distance_weights
+from .template import Template
+
+FAMILIES = ("hand", "body", "face")
+_SPECS = {"hand": families.hand_spec}
+_CACHE = {}
+
+
+def family_spec(family, identity=None):
+    """The :class:`data_synth.families.FamilySpec` of ``family``; ValueError for an unknown family."""
+    if family not in FAMILIES:
+        raise ValueError(f"unknown family {family!r}; choose one of {FAMILIES}")
+    if family not in _SPECS:
+        raise ValueError(f"family {family!r} is not available in this version")
+    return _SPECS[family](identity)
+
+
+def default_faces(family):
+    """Default face count of a family (hand 1538 like MANO, body and face about 5000)."""
+    return family_spec(family).default_faces
+
+
+def make_template(family, faces=None, identity=None, quality_iterations=8):
+    """Mesh a family's rest shape and attach its skeleton and skinning weights.
+
+    The result is cached in memory per ``(family, faces, identity, quality_iterations)`` and is
+    deterministic (same bytes every run). Its arrays are read-only; copy before editing.
+
+    Args:
+        family: "hand", "body" or "face".
+        faces: target triangle count (default: the family's, see :func:`default_faces`).
+        identity: dict of identity (shape) parameters, see
+            ``data_synth.families.IDENTITY_RANGES[family]``; missing keys default to 1.0.
+
+    Returns:
+        :class:`data_synth.template.Template`.
+
+    Raises:
+        ValueError: unknown family, faces too small (or not a positive integer), bad identity.
+    """
+    spec = family_spec(family, identity)
+    if faces is None:
+        faces = spec.default_faces
+    if isinstance(faces, bool) or not isinstance(faces, (int, np.integer)) or faces < 4:
+        raise ValueError(f"faces must be an integer >= 4, got {faces!r}")
+    key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
+    if key in _CACHE:
+        return _CACHE[key]
+    V, F = mesh_implicit(spec.sdf, spec.lo, spec.hi, int(faces), spec.feature_size, quality_iterations)
+    if spec.region_weights is not None:
+        W = spec.region_weights(V)
+    else:
+        D = np.stack([f(V) for f in spec.part_sdfs], 1)
+        W = distance_weights(D, spec.blend_width)
+    disp = np.stack([fn(V, W) for fn in spec.displacement_fns]) if spec.displacement_fns else np.zeros((0,) + V.shape)
+    T = Template(
+        family=family, V=V, F=F, weights=W, part_names=list(spec.part_names), parents=spec.parents.astype(np.int64),
+        joints=spec.joints, frames=spec.frames, dofs=list(spec.dofs), displacements=disp,
+        part_groups=dict(spec.part_groups), motions=dict(spec.motions), identity=dict(spec.identity), sdf=spec.sdf,
+    )
+    for a in (T.V, T.F, T.weights, T.parents, T.joints, T.frames, T.displacements):
+        a.flags.writeable = False
+    _CACHE[key] = T
+    return T
+
+
+def self_intersects(V, F, eps=None):
+    """Cheap self-intersection test of a closed mesh by generalized winding numbers.
+
+    A point just outside the surface (each vertex pushed by ``eps`` along its normal) has winding
+    number 0 on an embedded surface and about 1 where one part has entered another.
+
+    Args:
+        V: (n, 3) float64. F: (m, 3) int64 outward oriented. eps: offset (default: 5% of the mean edge).
+
+    Returns:
+        bool.
+    """
+    import igl
+
+    V = np.ascontiguousarray(V, float)
+    F = np.ascontiguousarray(F, np.int64)
+    if eps is None:
+        E = V[F[:, [1, 2, 0]]] - V[F]
+        eps = 0.05 * np.linalg.norm(E, axis=2).mean()
+    N = igl.per_vertex_normals(V, F)
+    w = igl.fast_winding_number(V, F, V + eps * N)
+    return bool((w > 0.5).any())
+
+
+def sample_poses(template, n, rng, spread=1.0, reject_intersections=True, max_tries=50):
+    """Random pose parameters, uniform within ``spread`` times the joint limits.
+
+    Args:
+        template: :class:`Template`. n: number of poses (>= 0).
+        rng: ``numpy.random.Generator``.
+        spread: in (0, 1]; 1 samples the full limits.
+        reject_intersections: resample poses that :func:`self_intersects` (up to ``max_tries``
+            rounds; remaining ones raise ValueError).
+
+    Returns:
+        (n, P) float64 parameters.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(seed)")
+    if not (0 < spread <= 1):
+        raise ValueError(f"spread must be in (0, 1], got {spread}")
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    lim = template.limits * spread
+    out = rng.uniform(lim[:, 0], lim[:, 1], size=(n, template.n_params))
+    if not reject_intersections or n == 0:
+        return out
+    todo = np.arange(n)
+    for _ in range(max_tries):
+        X = template.pose(out[todo])
+        bad = np.array([self_intersects(x, template.F) for x in X], bool)
+        todo = todo[bad]
+        if len(todo) == 0:
+            return out
+        out[todo] = rng.uniform(lim[:, 0], lim[:, 1], size=(len(todo), template.n_params))
+    raise ValueError(f"could not sample {len(todo)} non-intersecting poses in {max_tries} rounds; lower spread")
+
+
+def motion_names(template):
+    """Names of the template's motions."""
+    return sorted(template.motions)
+
+
+def sequence_params(template, name, frames):
+    """(frames, P) parameters of motion ``name`` at ``t = linspace(0, 1, frames)``.
+
+    The motion's keyframes ``K (k, P)`` (first = rest) sit at ``t = i / (k - 1)``; in between
+    the joint angles (and deformer amplitudes) are interpolated linearly. This is the ground truth
+    "natural interpolation" the course compares methods against.
+    """
+    if name not in template.motions:
+        raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
+    if not isinstance(frames, (int, np.integer)) or frames < 2:
+        raise ValueError(f"frames must be an integer >= 2, got {frames!r}")
+    K = template.motions[name]
+    tk = np.linspace(0, 1, len(K))
+    t = np.linspace(0, 1, frames)
+    return np.stack([np.interp(t, tk, K[:, j]) for j in range(K.shape[1])], 1)
+
+
+def sequence(template, name, frames):
+    """Motion ``name`` sampled at ``frames`` times.
+
+    Returns:
+        params (frames, P) float64, V (frames, n, 3) float64 (frame 0 is the rest shape).
+    """
+    P = sequence_params(template, name, frames)
+    return P, template.pose(P)
+
+
+def partial_pose(template, params, parts):
+    """Apply a target pose only to the degrees of freedom of ``parts``.
+
+    The other parameters are reset to rest. Descendants of ``parts`` follow rigidly, so the moved
+    region is the support of the weights of ``template.affected_parts(parts)``; every vertex whose
+    weight on those parts is 0 stays exactly where it is in the rest shape.
+
+    Args:
+        template: :class:`Template`. params: (P,) target pose. parts: part or group names.
+
+    Returns:
+        params_partial (P,) float64, V (n, 3) float64, mask (n,) float64 = weight on the affected parts.
+    """
+    p = template.check_params(params)[0]
+    keep = template.dof_mask(parts)
+    q = np.where(keep, p, 0.0)
+    return q, template.pose(q), template.part_mask(parts)
+
+
+def template_report(template):
+    """Topology summary (see :func:`data_synth.remesh.topology_report`) plus the min-angle statistics."""
+    from .remesh import min_angle_stats
+
+    rep = topology_report(template.V, template.F)
+    rep.update({f"min_angle_{k}": v for k, v in min_angle_stats(template.V, template.F).items()})
+    return rep

@@ -1,0 +1,127 @@
+"""Writing a generated dataset folder (format: :mod:`pandas_nb.dataset`)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from pandas_nb.dataset import FORMAT, VERSION, save_npz, write_ply
+
+from .api import make_template, partial_pose, sample_poses, sequence
+
+# the part groups whose partial poses are stored with every dataset
+PARTIAL_GROUPS = {
+    "hand": ["index", "thumb", "fingers"],
+    "body": ["left_arm", "right_leg", "upper_body"],
+    "face": ["jaw", "mouth_left", "brows"],
+}
+
+
+def split_indices(n, rng):
+    """Train/val/test split of shape indices ``0..n-1``; shape 0 (the rest source) is in train.
+
+    About 10% of the poses go to val and 10% to test (at least one each), the rest to train.
+
+    Returns:
+        dict split name -> sorted list of int.
+    """
+    if n < 3:
+        raise ValueError(f"n must be >= 3 (a source, one validation and one test shape), got {n}")
+    perm = rng.permutation(np.arange(1, n))
+    k = max(1, int(round(0.1 * n)))
+    test, val, train = perm[:k], perm[k : 2 * k], perm[2 * k :]
+    return {
+        "train": sorted([0] + train.tolist()),
+        "val": sorted(val.tolist()),
+        "test": sorted(test.tolist()),
+    }
+
+
+def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partial_targets=2,
+                 identity=None, progress=True):
+    """Generate a dataset folder.
+
+    Shape 0 is the rest pose (the source); shapes 1..n-1 are random poses
+    (:func:`data_synth.sample_poses`). Also written: every named motion with ``frames`` frames,
+    partial poses of the first ``n_partial_targets`` test poses for the family's
+    :data:`PARTIAL_GROUPS`, and ``n_scans`` scans of test poses (:func:`data_synth.scan`).
+    Everything is a function of ``(family, n, seed, faces, frames, n_scans, identity)``: same
+    arguments, same bytes.
+
+    Args:
+        family: "hand", "body" or "face". n: number of shapes (>= 3). seed: int.
+        out: output folder (created; existing generator files are overwritten).
+        faces: template face count (default: the family's).
+
+    Returns:
+        str, the output folder.
+    """
+    from .scan import scan
+
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ValueError(f"n must be an integer, got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if n_scans < 0 or n_partial_targets < 0:
+        raise ValueError("n_scans and n_partial_targets must be >= 0")
+    T = make_template(family, faces=faces, identity=identity)
+    rng = np.random.default_rng(seed)
+    splits = split_indices(n, rng)
+    params = np.zeros((n, T.n_params))
+    chunk = 50
+    with tqdm(total=n - 1, desc=f"{family} poses", disable=not progress) as bar:
+        for s in range(1, n, chunk):
+            e = min(n, s + chunk)
+            params[s:e] = sample_poses(T, e - s, rng)
+            bar.update(e - s)
+    params = params.astype(np.float32).astype(np.float64)  # the stored values are the truth
+    V = T.pose(params)
+    os.makedirs(out, exist_ok=True)
+    for sub in ("sequences", "partials", "scans"):
+        os.makedirs(os.path.join(out, sub), exist_ok=True)
+    save_npz(os.path.join(out, "shapes.npz"), {
+        "V": V.astype(np.float32), "F": T.F.astype(np.int32), "labels": T.labels.astype(np.int32),
+        "params": params.astype(np.float32), "weights": T.weights.astype(np.float32),
+    })
+    seqs = {}
+    for name in sorted(T.motions):
+        P, S = sequence(T, name, frames)
+        f = f"sequences/{name}.npz"
+        save_npz(os.path.join(out, f), {"V": S.astype(np.float32), "params": P.astype(np.float32),
+                                        "t": np.linspace(0, 1, frames).astype(np.float32)})
+        seqs[name] = {"file": f, "frames": int(frames)}
+    items, PV, PP, PM = [], [], [], []
+    for i in splits["test"][:n_partial_targets]:
+        for g in PARTIAL_GROUPS[family]:
+            q, X, m = partial_pose(T, params[i], g)
+            items.append({"name": f"{g}_pose{i}", "parts": [g], "affected_parts": [T.part_names[j] for j in T.affected_parts(g)],
+                          "pose_index": int(i), "row": len(items)})
+            PV.append(X)
+            PP.append(q)
+            PM.append(m)
+    partials = {"file": "partials/partials.npz", "items": items}
+    if items:
+        save_npz(os.path.join(out, partials["file"]), {"V": np.array(PV, np.float32), "params": np.array(PP, np.float32),
+                                                      "mask": np.array(PM, np.float32)})
+    scans = []
+    for k, i in enumerate(tqdm(splits["test"][:n_scans], desc=f"{family} scans", disable=not progress)):
+        sc = scan(T, params[i], seed=int(seed) * 1000 + k)
+        f = f"scans/scan_{k:03d}.ply"
+        write_ply(os.path.join(out, f), sc.V, sc.F)
+        scans.append({"file": f, "pose_index": int(i), "rotation": sc.rotation.tolist(), "translation": sc.translation.tolist(),
+                      "n_vertices": int(len(sc.V)), "n_faces": int(len(sc.F)), **sc.info})
+    meta = {
+        "format": FORMAT, "version": VERSION, "family": family, "source_index": 0, "seed": int(seed),
+        "splits": splits, "part_names": T.part_names, "dof_names": T.dof_names,
+        "generator": {"name": "data_synth", "faces": int(len(T.F)), "vertices": int(len(T.V)), "n": int(n),
+                      "frames": int(frames), "identity": T.identity, "limits": T.limits.tolist(),
+                      "parents": T.parents.tolist(), "part_groups": T.part_groups},
+        "sequences": seqs, "partials": partials, "scans": scans,
+    }
+    with open(os.path.join(out, "dataset.json"), "w") as fh:
+        json.dump(meta, fh, indent=1, sort_keys=True)
+        fh.write("\n")
+    return out

@@ -1,0 +1,176 @@
+"""Templates: a meshed rest shape with its skeleton, skinning weights, pose parameters and limits.
+
+A :class:`Template` is what every generator function works on. Its pose parameters are a flat
+vector ``params (P,)`` with one entry per degree of freedom (``dof_names``): a joint angle in
+radians (rotation of a part about one of its joint axes) or the amplitude of a displacement
+deformer (face family). ``params = 0`` is the rest shape ``V``. Each degree of freedom belongs to
+one part; parts form a tree (``parents``), and a part's rigid map composes its ancestors'.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .skinning import dual_quaternion_skinning, forward_kinematics
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One pose parameter: ``kind`` "rot" (angle about joint axis ``axis``: 0 twist, 1 flexion,
+    2 abduction) or "disp" (amplitude of displacement field ``axis`` of ``Template.displacements``),
+    acting on part ``part``, limited to ``[lo, hi]`` (``lo <= 0 <= hi``)."""
+
+    name: str
+    part: int
+    kind: str
+    axis: int
+    lo: float
+    hi: float
+
+
+@dataclass
+class Template:
+    """A registered rest shape and its articulation.
+
+    Attributes:
+        family: "hand", "body" or "face".
+        V: (n, 3) float64 rest vertices. F: (m, 3) int64 triangles (closed, manifold, one component).
+        weights: (n, J) float64 skinning/region weights, rows sum to 1, compact support.
+        labels: (n,) int64 part of every vertex (argmax of ``weights``).
+        part_names: J names. parents: (J,) int64 parent part or -1.
+        joints: (J, 3) float64 rest joint (pivot) positions. frames: (J, 3, 3) rest joint frames.
+        dofs: the P pose parameters (:class:`Dof`).
+        displacements: (D, n, 3) float64 displacement fields used by "disp" dofs (D may be 0).
+        part_groups: name -> list of part names (e.g. "index" -> its three phalanges).
+        motions: name -> (K, P) keyframes of a named motion (first keyframe is rest).
+        identity: the identity parameters the template was built with.
+        sdf: the implicit function of the rest surface, callable (k,3) -> (k,), or None.
+    """
+
+    family: str
+    V: np.ndarray
+    F: np.ndarray
+    weights: np.ndarray
+    part_names: list
+    parents: np.ndarray
+    joints: np.ndarray
+    frames: np.ndarray
+    dofs: list
+    displacements: np.ndarray
+    part_groups: dict = field(default_factory=dict)
+    motions: dict = field(default_factory=dict)
+    identity: dict = field(default_factory=dict)
+    sdf: object = None
+
+    @property
+    def labels(self):
+        return self.weights.argmax(1).astype(np.int64)
+
+    @property
+    def n_params(self):
+        return len(self.dofs)
+
+    @property
+    def dof_names(self):
+        return [d.name for d in self.dofs]
+
+    @property
+    def limits(self):
+        """(P, 2) float64 lower and upper limits of the pose parameters."""
+        return np.array([[d.lo, d.hi] for d in self.dofs], float).reshape(-1, 2)
+
+    # ------------------------------------------------------------------ parts
+    def part_indices(self, parts):
+        """Part indices for names of parts or part groups (or indices); ValueError on unknown names."""
+        if isinstance(parts, (str, int, np.integer)):
+            parts = [parts]
+        out = []
+        for p in parts:
+            if isinstance(p, (int, np.integer)):
+                if not 0 <= p < len(self.part_names):
+                    raise ValueError(f"part index {p} out of range [0, {len(self.part_names)})")
+                out.append(int(p))
+            elif p in self.part_groups:
+                out.extend(self.part_names.index(q) for q in self.part_groups[p])
+            elif p in self.part_names:
+                out.append(self.part_names.index(p))
+            else:
+                raise ValueError(
+                    f"unknown part {p!r} for family {self.family!r}; parts: {self.part_names}, "
+                    f"groups: {sorted(self.part_groups)}"
+                )
+        if not out:
+            raise ValueError("no parts given")
+        return sorted(set(out))
+
+    def affected_parts(self, parts):
+        """Indices of ``parts`` and all their descendants: the parts that move when only the
+        degrees of freedom of ``parts`` change (children follow their parents rigidly)."""
+        sel = set(self.part_indices(parts))
+        for j in range(len(self.parents)):  # parents precede children
+            if self.parents[j] in sel:
+                sel.add(j)
+        return sorted(sel)
+
+    def part_mask(self, parts, threshold=None):
+        """(n,) float64 sum of the weights on the affected parts of ``parts`` (in [0, 1]); with a
+        ``threshold``, a (n,) bool mask ``weight > threshold`` instead."""
+        w = self.weights[:, self.affected_parts(parts)].sum(1)
+        return w if threshold is None else w > threshold
+
+    # ------------------------------------------------------------------ posing
+    def check_params(self, params, check_limits=True):
+        """Return ``params`` as (B, P) float64; ValueError on a wrong shape, NaN or a limit violation."""
+        P = np.asarray(params, float)
+        if P.ndim == 1:
+            P = P[None]
+        if P.ndim != 2 or P.shape[1] != self.n_params:
+            raise ValueError(f"params must have shape ({self.n_params},) or (B, {self.n_params}), got {np.shape(params)}")
+        if not np.isfinite(P).all():
+            raise ValueError("params contain NaN or inf")
+        if check_limits:
+            lim = self.limits
+            bad = (P < lim[:, 0] - 1e-9) | (P > lim[:, 1] + 1e-9)
+            if bad.any():
+                b, k = np.argwhere(bad)[0]
+                d = self.dofs[k]
+                raise ValueError(f"params[{b}, {k}] = {P[b, k]:.4g} ({d.name}) is outside its limits [{d.lo}, {d.hi}]")
+        return P
+
+    def angles(self, params):
+        """(B, J, 3) local joint angles (twist, flexion, abduction) from (B, P) params."""
+        B = len(params)
+        A = np.zeros((B, len(self.part_names), 3))
+        for k, d in enumerate(self.dofs):
+            if d.kind == "rot":
+                A[:, d.part, d.axis] += params[:, k]
+        return A
+
+    def pose(self, params, check_limits=True):
+        """Posed vertices.
+
+        Args:
+            params: (P,) or (B, P) pose parameters (see ``dof_names``, ``limits``).
+            check_limits: raise ValueError when a parameter is outside its limits.
+
+        Returns:
+            (n, 3) or (B, n, 3) float64 vertices, same connectivity ``F`` as the template.
+        """
+        single = np.ndim(params) == 1
+        P = self.check_params(params, check_limits)
+        X = np.broadcast_to(self.V, (len(P),) + self.V.shape).copy()
+        for k, d in enumerate(self.dofs):
+            if d.kind == "disp":
+                X += P[:, k, None, None] * self.displacements[d.axis][None]
+        R, t = forward_kinematics(self.parents, self.joints, self.frames, self.angles(P))
+        Xs = np.empty_like(X)
+        for b in range(len(P)):  # DQS per pose keeps memory at (n, J, 4)
+            Xs[b] = dual_quaternion_skinning(X[b], self.weights, R[b : b + 1], t[b : b + 1])[0]
+        return Xs[0] if single else Xs
+
+    def dof_mask(self, parts):
+        """(P,) bool: the degrees of freedom that belong to ``parts`` (not their descendants)."""
+        idx = set(self.part_indices(parts))
+        return np.array([d.part in idx for d in self.dofs], bool)

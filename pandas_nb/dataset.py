@@ -1,0 +1,309 @@
+"""Registered shape collections on disk: the pandas-nb dataset folder.
+
+A dataset is a folder with
+
+- ``dataset.json``: ``{"format": "pandas-nb-dataset", "version": 1, "family", "source_index",
+  "splits": {"train": [...], "val": [...], "test": [...]}, "part_names", "dof_names",
+  "generator": {...}, "seed", "sequences": {...}, "partials": {...}, "scans": [...]}``;
+- ``shapes.npz``: ``V (N, n, 3) float32`` poses with shared connectivity ``F (m, 3) int32``,
+  optional ``labels (n,) int32`` (part of every vertex), ``params (N, P) float32`` (pose
+  parameters), ``weights (n, J) float32`` (skinning weights);
+- ``sequences/NAME.npz`` (``V (K, n, 3)``, ``params (K, P)``, ``t (K,)``), one per named motion;
+- ``partials/partials.npz`` (``V (K, n, 3)``, ``params (K, P)``, ``mask (K, n)``), described
+  row by row in ``dataset.json["partials"]["items"]``;
+- ``scans/scan_XXX.ply``: meshes with their own connectivity, each described in
+  ``dataset.json["scans"]`` by its file, the pose index it came from and the rigid map
+  ``x_scan = R x + t`` applied to it (so ``R^T (x_scan - t)`` is back in the dataset's frame).
+
+A folder of ``.obj``/``.ply``/``.off`` files with shared connectivity is a dataset too (sorted
+by file name; shape 0 is the source, every shape is in "train").
+
+All ``.npz`` files are written by :func:`save_npz`, which is byte-deterministic (fixed zip entry
+dates and order), so the same generator seed gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FORMAT = "pandas-nb-dataset"
+VERSION = 1
+MESH_EXTENSIONS = (".obj", ".ply", ".off")
+
+
+def save_npz(path, arrays):
+    """Write ``arrays`` (dict name -> numpy array) as a deterministic ``.npz``.
+
+    Entries are written in sorted name order with a fixed 1980-01-01 timestamp and deflate
+    compression, so equal arrays give equal bytes. Object arrays are refused (no pickles).
+    """
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(arrays):
+            a = np.ascontiguousarray(arrays[name])
+            if a.dtype == object:
+                raise ValueError(f"array {name!r} has dtype object; only numeric arrays can be saved")
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, a, allow_pickle=False)
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, buf.getvalue())
+
+
+def _load_npz(path):
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def array_fingerprint(arrays):
+    """sha256 hex digest of named arrays: for each name in sorted order, the name, dtype, shape and bytes."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def write_ply(path, V, F):
+    """Write a binary little-endian ``.ply`` with float32 vertices and int32 triangles (deterministic)."""
+    V = np.asarray(V, "<f4")
+    F = np.asarray(F)
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    rec = np.zeros(len(F), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    rec["n"] = 3
+    rec["i"] = F
+    with open(path, "wb") as f:
+        f.write(header.encode("ascii"))
+        f.write(V.tobytes())
+        f.write(rec.tobytes())
+
+
+def read_mesh(path):
+    """``(V (n,3) float64, F (m,3) int64)`` of an .obj/.ply/.off file, vertex order kept."""
+    import trimesh
+
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_EXTENSIONS:
+        raise ValueError(f"{path}: unsupported mesh extension {ext!r}; expected one of {MESH_EXTENSIONS}")
+    m = trimesh.load(path, process=False, force="mesh")
+    V = np.asarray(m.vertices, np.float64)
+    F = np.asarray(m.faces, np.int64)
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise ValueError(f"{path}: expected a triangle mesh, got faces of shape {F.shape}")
+    return V, F
+
+
+@dataclass
+class Scan:
+    """A scan: its own mesh ``V (k,3) float64``, ``F (l,3) int64``, the dataset pose it came from,
+    and the rigid map ``x_scan = rotation @ x + translation`` applied to it."""
+
+    V: np.ndarray
+    F: np.ndarray
+    pose_index: int
+    rotation: np.ndarray
+    translation: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def aligned(self):
+        """(k, 3) scan vertices mapped back into the dataset frame: ``R^T (x - t)``."""
+        return (self.V - self.translation) @ self.rotation
+
+
+@dataclass
+class Dataset:
+    """A loaded dataset (see the module docstring for the format).
+
+    Attributes:
+        V: (N, n, 3) float64 shapes. F: (m, 3) int64 shared triangles.
+        source_index: index of the source (rest) shape. meta: the parsed ``dataset.json``.
+        labels: (n,) int64 or None. weights: (n, J) float64 or None. params: (N, P) float64 or None.
+        part_names: list of J names (possibly empty). fingerprint: sha256 hex of ``shapes.npz`` content.
+    """
+
+    path: str
+    V: np.ndarray
+    F: np.ndarray
+    source_index: int
+    meta: dict
+    labels: np.ndarray = None
+    weights: np.ndarray = None
+    params: np.ndarray = None
+    fingerprint: str = ""
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def family(self):
+        return self.meta.get("family")
+
+    @property
+    def part_names(self):
+        return list(self.meta.get("part_names", []))
+
+    @property
+    def dof_names(self):
+        return list(self.meta.get("dof_names", []))
+
+    @property
+    def source(self):
+        """(n, 3) float64 source shape ``V[source_index]``."""
+        return self.V[self.source_index]
+
+    def split(self, name):
+        """(k,) int64 indices of split ``name`` ("train", "val", "test")."""
+        splits = self.meta["splits"]
+        if name not in splits:
+            raise ValueError(f"unknown split {name!r}; available: {sorted(splits)}")
+        return np.asarray(splits[name], np.int64)
+
+    def part_mask(self, parts):
+        """(n,) bool mask of the vertices labelled with any of ``parts`` (names or indices)."""
+        if self.labels is None:
+            raise ValueError("this dataset has no part labels")
+        idx = []
+        for p in [parts] if isinstance(parts, (str, int)) else parts:
+            if isinstance(p, str):
+                if p not in self.part_names:
+                    raise ValueError(f"unknown part {p!r}; parts: {self.part_names}")
+                idx.append(self.part_names.index(p))
+            else:
+                idx.append(int(p))
+        return np.isin(self.labels, idx)
+
+    @property
+    def sequences(self):
+        """dict name -> (K, n, 3) float64 ground-truth motion frames (frame 0 = rest)."""
+        if "sequences" not in self._cache:
+            out = {}
+            for name, ent in sorted(self.meta.get("sequences", {}).items()):
+                out[name] = _load_npz(os.path.join(self.path, ent["file"]))["V"].astype(np.float64)
+            self._cache["sequences"] = out
+        return self._cache["sequences"]
+
+    @property
+    def sequence_params(self):
+        """dict name -> (K, P) float64 pose parameters of every sequence frame."""
+        return {
+            name: _load_npz(os.path.join(self.path, ent["file"]))["params"].astype(np.float64)
+            for name, ent in sorted(self.meta.get("sequences", {}).items())
+        }
+
+    @property
+    def partials(self):
+        """list of dicts: ``name``, ``parts``, ``affected_parts``, ``pose_index`` (the full target in V),
+        ``V (n,3)`` the partial pose, ``params (P,)``, ``mask (n,)`` weight on the affected parts."""
+        if "partials" not in self._cache:
+            ent = self.meta.get("partials") or {}
+            out = []
+            if ent.get("items"):
+                z = _load_npz(os.path.join(self.path, ent["file"]))
+                for it in ent["items"]:
+                    r = it["row"]
+                    d = dict(it)
+                    d.update(V=z["V"][r].astype(np.float64), params=z["params"][r].astype(np.float64),
+                             mask=z["mask"][r].astype(np.float64))
+                    out.append(d)
+            self._cache["partials"] = out
+        return self._cache["partials"]
+
+    @property
+    def scans(self):
+        """list of :class:`Scan` (own connectivity, pose index, rigid map)."""
+        if "scans" not in self._cache:
+            out = []
+            for it in self.meta.get("scans", []):
+                V, F = read_mesh(os.path.join(self.path, it["file"]))
+                out.append(Scan(V, F, int(it["pose_index"]), np.asarray(it["rotation"], float),
+                                np.asarray(it["translation"], float), dict(it)))
+            self._cache["scans"] = out
+        return self._cache["scans"]
+
+    def __len__(self):
+        return len(self.V)
+
+
+def load_dataset(path):
+    """Load a dataset folder (``dataset.json`` + ``shapes.npz``) or a folder of meshes.
+
+    Args:
+        path: folder.
+
+    Returns:
+        :class:`Dataset` with float64 ``V (N,n,3)`` and int64 ``F (m,3)``.
+
+    Raises:
+        ValueError: missing folder, unknown format/version, inconsistent arrays, meshes with
+            different connectivity.
+    """
+    path = os.fspath(path)
+    if not os.path.isdir(path):
+        raise ValueError(f"dataset path {path!r} is not a folder")
+    js = os.path.join(path, "dataset.json")
+    if not os.path.exists(js):
+        return _load_mesh_folder(path)
+    with open(js) as f:
+        meta = json.load(f)
+    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        raise ValueError(f"{js}: expected format {FORMAT!r} version {VERSION}, got {meta.get('format')!r} {meta.get('version')!r}")
+    npz = os.path.join(path, "shapes.npz")
+    if not os.path.exists(npz):
+        raise ValueError(f"{path}: dataset.json present but shapes.npz missing")
+    z = _load_npz(npz)
+    for k in ("V", "F"):
+        if k not in z:
+            raise ValueError(f"{npz}: missing array {k!r}")
+    V, F = z["V"], z["F"]
+    if V.ndim != 3 or V.shape[2] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise ValueError(f"{npz}: expected V (N,n,3) and F (m,3), got {V.shape} and {F.shape}")
+    n = V.shape[1]
+    if F.min() < 0 or F.max() >= n:
+        raise ValueError(f"{npz}: face indices outside [0, {n})")
+    if "labels" in z and z["labels"].shape != (n,):
+        raise ValueError(f"{npz}: labels shape {z['labels'].shape} != ({n},)")
+    if "weights" in z and z["weights"].shape[0] != n:
+        raise ValueError(f"{npz}: weights have {z['weights'].shape[0]} rows, expected {n}")
+    if "params" in z and z["params"].shape[0] != len(V):
+        raise ValueError(f"{npz}: params have {z['params'].shape[0]} rows, expected {len(V)}")
+    src = int(meta.get("source_index", 0))
+    if not 0 <= src < len(V):
+        raise ValueError(f"{js}: source_index {src} outside [0, {len(V)})")
+    return Dataset(
+        path=path, V=V.astype(np.float64), F=F.astype(np.int64), source_index=src, meta=meta,
+        labels=z["labels"].astype(np.int64) if "labels" in z else None,
+        weights=z["weights"].astype(np.float64) if "weights" in z else None,
+        params=z["params"].astype(np.float64) if "params" in z else None,
+        fingerprint=array_fingerprint(z),
+    )
+
+
+def _load_mesh_folder(path):
+    files = sorted(f for f in os.listdir(path) if os.path.splitext(f)[1].lower() in MESH_EXTENSIONS)
+    if not files:
+        raise ValueError(f"{path}: no dataset.json and no {MESH_EXTENSIONS} files")
+    Vs, F0 = [], None
+    for f in files:
+        V, F = read_mesh(os.path.join(path, f))
+        if F0 is None:
+            F0 = F
+        elif F.shape != F0.shape or not np.array_equal(F, F0):
+            raise ValueError(f"{path}/{f}: connectivity differs from {files[0]} (all meshes must share F)")
+        elif len(V) != len(Vs[0]):
+            raise ValueError(f"{path}/{f}: {len(V)} vertices, {files[0]} has {len(Vs[0])}")
+        Vs.append(V)
+    V = np.stack(Vs)
+    meta = {"format": FORMAT, "version": VERSION, "family": None, "source_index": 0, "files": files,
+            "splits": {"train": list(range(len(V))), "val": [], "test": []}, "part_names": []}
+    return Dataset(path=path, V=V, F=F0, source_index=0, meta=meta,
+                   fingerprint=array_fingerprint({"V": V, "F": F0}))
