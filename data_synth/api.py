@@ -17,7 +17,7 @@ from .skinning import distance_weights
 from .template import Template
 
 FAMILIES = ("hand", "body", "face")
-_SPECS = {"hand": families.hand_spec}
+_SPECS = {"hand": families.hand_spec, "body": families.body_spec, "face": families.face_spec}
 _CACHE = {}
 
 
@@ -86,7 +86,7 @@ def self_intersects(V, F, eps=None):
     number 0 on an embedded surface and about 1 where one part has entered another.
 
     Args:
-        V: (n, 3) float64. F: (m, 3) int64 outward oriented. eps: offset (default: 5% of the mean edge).
+        V: (n, 3) float64. F: (m, 3) int64 outward oriented. eps: offset (default: 5% of the mean edge length).
 
     Returns:
         bool.

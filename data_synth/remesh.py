@@ -239,6 +239,8 @@ def _marching(sdf, lo, hi, h, band_step=4):
     ci = [np.unique(np.r_[np.arange(0, n[i], band_step), n[i] - 1]) for i in range(3)]
     Zc, Yc, Xc = np.meshgrid(xs[2][ci[2]], xs[1][ci[1]], xs[0][ci[0]], indexing="ij")
     Sc = sdf(np.stack([Xc.ravel(), Yc.ravel(), Zc.ravel()], 1)).reshape(Zc.shape)
+    if min(Sc[[0, -1]].min(), Sc[:, [0, -1]].min(), Sc[:, :, [0, -1]].min()) <= 0:
+        raise ValueError("the implicit surface reaches the boundary of the meshing box; enlarge the box")
     # nearest coarse node of every fine index, per axis
     near = [np.abs(np.arange(n[i])[:, None] - ci[i][None]).argmin(1) for i in range(3)]
     S = Sc[np.ix_(near[2], near[1], near[0])]  # (nz, ny, nx)
@@ -248,6 +250,8 @@ def _marching(sdf, lo, hi, h, band_step=4):
     S = S.ravel()
     idx = np.flatnonzero(band.ravel())
     S[idx] = sdf(GV[idx])
+    # a node exactly on the surface would give coincident vertices (non-manifold after merging)
+    S[np.abs(S) < 1e-9 * h] = 1e-9 * h
     # igl.marching_cubes expects x fastest
     V, F, _ = igl.marching_cubes(S, GV, int(n[0]), int(n[1]), int(n[2]), 0.0)
     V, _, _, F = igl.remove_duplicate_vertices(V, F, 1e-12 * h)
