@@ -35,7 +35,7 @@ def default_faces(family):
     return family_spec(family).default_faces
 
 
-def make_template(family, faces=None, identity=None, quality_iterations=8):
+def make_template(family, faces=None, identity=None, quality_iterations=8, use_cache=True):
     """Mesh a family's rest shape and attach its skeleton and skinning weights.
 
     The result is cached in memory per ``(family, faces, identity, quality_iterations)`` and is
@@ -46,6 +46,8 @@ def make_template(family, faces=None, identity=None, quality_iterations=8):
         faces: target triangle count (default: the family's, see :func:`default_faces`).
         identity: dict of identity (shape) parameters, see
             ``data_synth.families.IDENTITY_RANGES[family]``; missing keys default to 1.0.
+        quality_iterations: rounds of edge flips + tangential relaxation after decimation.
+        use_cache: return (and store) the in-memory cached template for these arguments.
 
     Returns:
         :class:`data_synth.template.Template`.
@@ -59,7 +61,7 @@ def make_template(family, faces=None, identity=None, quality_iterations=8):
     if isinstance(faces, bool) or not isinstance(faces, (int, np.integer)) or faces < 4:
         raise ValueError(f"faces must be an integer >= 4, got {faces!r}")
     key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
-    if key in _CACHE:
+    if use_cache and key in _CACHE:
         return _CACHE[key]
     V, F = mesh_implicit(spec.sdf, spec.lo, spec.hi, int(faces), spec.feature_size, quality_iterations)
     if spec.region_weights is not None:
@@ -75,7 +77,8 @@ def make_template(family, faces=None, identity=None, quality_iterations=8):
     )
     for a in (T.V, T.F, T.weights, T.parents, T.joints, T.frames, T.displacements):
         a.flags.writeable = False
-    _CACHE[key] = T
+    if use_cache:
+        _CACHE[key] = T
     return T
 
 

@@ -332,7 +332,7 @@ def body_spec(identity=None):
     hi = np.array([0.8, 1.85, 0.35]) * s
     return FamilySpec(
         family="body", part_names=names, parents=np.array(parents), joints=np.array(joints), frames=np.array(frames),
-        part_sdfs=part_sdfs, sdf=sdf, lo=lo, hi=hi, feature_size=0.024 * s, blend_width=0.035 * s, dofs=dofs,
+        part_sdfs=part_sdfs, sdf=sdf, lo=lo, hi=hi, feature_size=0.024 * s, blend_width=0.07 * s, dofs=dofs,
         default_faces=5000, part_groups=groups, motions=motions, identity=idn,
     )
 
@@ -406,7 +406,8 @@ def face_spec(identity=None):
     def region_weights(V):
         R = np.stack([_region_kernel(V, np.asarray(c) * W * s, np.asarray(r) * W * s) for c, r in regions.values()], 1)
         R = R / np.maximum(1.0, R.sum(1, keepdims=True))
-        return np.concatenate([1.0 - R.sum(1, keepdims=True), R], 1)
+        Wt = np.concatenate([np.maximum(0.0, 1.0 - R.sum(1, keepdims=True)), R], 1)
+        return Wt / Wt.sum(1, keepdims=True)
 
     hinge = np.array([0.0, -0.05, -0.06]) * s
     joints = np.zeros((len(names), 3))

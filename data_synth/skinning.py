@@ -32,6 +32,17 @@ def axis_rotation(axis, angle):
     return R
 
 
+def rodrigues(axis, angle):
+    """(B, J, 3, 3) rotations about unit axes ``axis (J, 3)`` by ``angle (B, J)``:
+    ``I + sin(a) K + (1 - cos(a)) K^2`` with ``K`` the cross-product matrix of the axis."""
+    K = np.zeros(axis.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    s = np.sin(angle)[..., None, None]
+    c = (1 - np.cos(angle))[..., None, None]
+    return np.eye(3) + s * K[None] + c * (K @ K)[None]
+
+
 def frame_from(direction, palmar):
     """(3, 3) right-handed frame with columns x = ``direction``, y = x cross p, z = -p.
 
@@ -61,8 +72,11 @@ def forward_kinematics(parents, positions, frames, angles):
     """
     angles = np.asarray(angles, float)
     B, J = angles.shape[:2]
-    Rloc = axis_rotation(2, angles[..., 2]) @ axis_rotation(1, angles[..., 1]) @ axis_rotation(0, angles[..., 0])
-    A = frames[None] @ Rloc @ np.swapaxes(frames, 1, 2)[None]  # (B,J,3,3)
+    # R_j Rz Ry Rx R_j^T = product of rotations about the world axes R_j[:, k]; built with
+    # Rodrigues' formula so that zero angles give exactly the identity (rest stays exact)
+    A = np.ones((B, J, 1, 1)) * np.eye(3)
+    for k in (2, 1, 0):
+        A = A @ rodrigues(frames[:, :, k], angles[..., k])
     R = np.zeros((B, J, 3, 3))
     t = np.zeros((B, J, 3))
     for j in range(J):

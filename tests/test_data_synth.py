@@ -1,0 +1,271 @@
+"""data_synth: templates, skinning, poses, sequences, partial poses, scans, CLI determinism."""
+
+import os
+import subprocess
+import sys
+
+import igl
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import data_synth
+from data_synth.remesh import min_angle_stats, topology_report
+from data_synth.skinning import dual_quaternion_skinning, forward_kinematics, rotation_to_quaternion
+from tests._synth_fixtures import SMALL_FACES
+
+FAMILIES = data_synth.FAMILIES
+
+
+@pytest.fixture(scope="module", params=FAMILIES)
+def tmpl(request):
+    return data_synth.make_template(request.param, faces=SMALL_FACES[request.param])
+
+
+def _check_surface(T, faces):
+    rep = topology_report(T.V, T.F)
+    assert rep == {"edge_manifold": True, "n_boundary_edges": 0, "n_components": 1, "euler": 2, "unreferenced_vertices": 0}
+    assert len(igl.boundary_facets(T.F)[0]) == 0
+    assert abs(len(T.F) - faces) <= 2
+    # outward orientation: positive enclosed volume
+    vol = np.einsum("ij,ij->i", T.V[T.F[:, 0]], np.cross(T.V[T.F[:, 1]], T.V[T.F[:, 2]])).sum() / 6
+    assert vol > 0
+    q = min_angle_stats(T.V, T.F)
+    assert q["min"] > 15.0 and q["p1"] > 25.0, q
+
+
+def test_template_surface_small(tmpl):
+    _check_surface(tmpl, SMALL_FACES[tmpl.family])
+
+
+@pytest.mark.slow
+def test_template_surface_default_faces():
+    for fam, faces in (("hand", 1538), ("body", 5000), ("face", 5000)):
+        assert data_synth.default_faces(fam) == faces
+        _check_surface(data_synth.make_template(fam), faces)
+
+
+def test_template_deterministic():
+    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
+    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
+    assert a.V.tobytes() == b.V.tobytes() and a.F.tobytes() == b.F.tobytes()
+    assert a.weights.tobytes() == b.weights.tobytes()
+
+
+def test_weights_and_labels(tmpl):
+    W = tmpl.weights
+    assert W.shape == (len(tmpl.V), len(tmpl.part_names)) and (W >= 0).all()
+    np.testing.assert_allclose(W.sum(1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(tmpl.labels, W.argmax(1))
+    assert len(np.unique(tmpl.labels)) == len(tmpl.part_names), "every part labels some vertex"
+    assert (W == 0).mean() > 0.5, "weights have compact support"
+
+
+def test_rest_pose_and_shared_connectivity(tmpl):
+    np.testing.assert_array_equal(tmpl.pose(np.zeros(tmpl.n_params)), tmpl.V)
+    P = data_synth.sample_poses(tmpl, 3, np.random.default_rng(1))
+    X = tmpl.pose(P)
+    assert X.shape == (3, len(tmpl.V), 3) and X.dtype == np.float64
+    np.testing.assert_allclose(tmpl.pose(P[1]), X[1], atol=1e-12)
+    assert (P >= tmpl.limits[:, 0]).all() and (P <= tmpl.limits[:, 1]).all()
+    assert not any(data_synth.self_intersects(x, tmpl.F) for x in X)
+
+
+def test_quaternions_and_dqs_against_scipy():
+    R = Rotation.random(20, random_state=0).as_matrix()
+    q = rotation_to_quaternion(R)
+    ref = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
+    ref *= np.sign(ref[:, :1])
+    np.testing.assert_allclose(q, ref, atol=1e-12)
+    # a vertex fully weighted on one rigid map moves by exactly that map
+    V = np.random.default_rng(0).normal(size=(7, 3))
+    t = np.random.default_rng(1).normal(size=(20, 1, 3))
+    X = dual_quaternion_skinning(V, np.ones((7, 1)), R[:, None], t)
+    np.testing.assert_allclose(X, np.einsum("bij,nj->bni", R, V) + t, atol=1e-12)
+    # equal blend of two rotations about the same axis is the half-way rotation (no LBS shrinkage)
+    Rz = Rotation.from_rotvec([[0, 0, 0], [0, 0, np.pi / 2]]).as_matrix()[None]
+    x = dual_quaternion_skinning(np.array([[1.0, 0, 0]]), np.array([[0.5, 0.5]]), Rz, np.zeros((1, 2, 3)))
+    np.testing.assert_allclose(x[0, 0], [np.cos(np.pi / 4), np.sin(np.pi / 4), 0], atol=1e-12)
+
+
+def test_forward_kinematics_two_joint_chain():
+    parents = np.array([-1, 0])
+    pos = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    frames = np.repeat(np.eye(3)[None], 2, 0)
+    ang = np.zeros((1, 2, 3))
+    ang[0, 0, 2] = np.pi / 2  # root abducts (about z) by 90 degrees
+    ang[0, 1, 1] = np.pi / 2  # child flexes (about y) by 90 degrees
+    R, t = forward_kinematics(parents, pos, frames, ang)
+    tip = np.array([2.0, 0, 0])
+    # root: (1,0,0)->(0,1,0); child about its joint, then the root
+    child_local = pos[1] + Rotation.from_rotvec([0, np.pi / 2, 0]).as_matrix() @ (tip - pos[1])
+    expect = Rotation.from_rotvec([0, 0, np.pi / 2]).as_matrix() @ child_local
+    np.testing.assert_allclose(R[0, 1] @ tip + t[0, 1], expect, atol=1e-12)
+
+
+def test_rigid_vertices_follow_their_part(tmpl):
+    """Vertices with weight 1 on a part move by exactly that part's forward-kinematics map."""
+    p = data_synth.sample_poses(tmpl, 1, np.random.default_rng(2))[0]
+    X = tmpl.pose(p)
+    Vd = np.array(tmpl.V)
+    for k, d in enumerate(tmpl.dofs):
+        if d.kind == "disp":
+            Vd += p[k] * tmpl.displacements[d.axis]
+    R, t = forward_kinematics(tmpl.parents, tmpl.joints, tmpl.frames, tmpl.angles(p[None]))
+    for j in range(len(tmpl.part_names)):
+        idx = np.where(tmpl.weights[:, j] == 1.0)[0]
+        np.testing.assert_allclose(X[idx], Vd[idx] @ R[0, j].T + t[0, j], atol=1e-10)
+
+
+# The articulation is near-isometric: vertices with a single part weight move rigidly (exactly
+# isometric edges), and those are more than half of the edges of the hand and the face, so the
+# median relative edge-length change is at round-off there; in the body the wider blends (0.07,
+# chosen to avoid folds at shoulders and hips) cover more edges, and the blended edges change by a
+# few percent in random full-range poses (measured median 0.6%, 90th percentile 16%, 30 poses).
+# The bound 2% leaves a 3x margin over the body's median; large changes concentrate in the
+# narrow creases (armpit, crotch, lips when the jaw opens), which the 90th percentile bound allows.
+EDGE_BOUNDS = {"hand": (1e-9, 0.25), "body": (0.02, 0.3), "face": (1e-9, 0.1)}
+
+
+def test_edge_length_change_bound(tmpl):
+    E = igl.edges(tmpl.F)
+    P = data_synth.sample_poses(tmpl, 20, np.random.default_rng(3))
+    X = tmpl.pose(P)
+    l0 = np.linalg.norm(tmpl.V[E[:, 0]] - tmpl.V[E[:, 1]], axis=1)
+    rel = np.abs(np.linalg.norm(X[:, E[:, 0]] - X[:, E[:, 1]], axis=2) / l0 - 1)
+    med, p90 = EDGE_BOUNDS[tmpl.family]
+    assert np.median(rel) < med
+    assert np.percentile(rel, 90) < p90
+    rigid = tmpl.weights.max(1) == 1.0
+    if med < 1e-6:
+        assert (rigid[E[:, 0]] & rigid[E[:, 1]]).mean() > 0.5
+
+
+PARTS = {"hand": ["index", "thumb_2", ["pinky", "ring"]], "body": ["left_arm", "shin_r", "head"],
+         "face": ["jaw", "mouth_left", "brow_right"]}
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_partial_pose_is_local(tmpl, k):
+    """Affected parts = chosen parts and their descendants (children follow rigidly). Vertices whose
+    weight on them is 0 do not move at all; below 1e-3 they move less than 1e-3 of the largest
+    motion; vertices mostly on them (weight > 0.5) do move."""
+    parts = PARTS[tmpl.family][k]
+    # a target pose with every dof of the chosen parts at 80% of its larger limit
+    p = np.zeros(tmpl.n_params)
+    for i, d in enumerate(tmpl.dofs):
+        p[i] = 0.8 * (d.hi if abs(d.hi) >= abs(d.lo) else d.lo)
+    q, X, mask = data_synth.partial_pose(tmpl, p, parts)
+    assert np.all(q[~tmpl.dof_mask(parts)] == 0) and np.all(q[tmpl.dof_mask(parts)] == p[tmpl.dof_mask(parts)])
+    disp = np.linalg.norm(X - tmpl.V, axis=1)
+    assert disp.max() > 0.01 * np.ptp(tmpl.V, axis=0).max()
+    assert np.all(disp[mask == 0] == 0)
+    assert np.all(disp[mask < 1e-3] <= 1e-3 * disp.max())
+    assert np.all(disp[mask > 0.5] > 1e-6)
+    aff = tmpl.affected_parts(parts)
+    np.testing.assert_allclose(mask, tmpl.weights[:, aff].sum(1))
+    # descendants are included: in the hand the child of thumb_2 is thumb_3
+    if parts == "thumb_2":
+        assert tmpl.part_names.index("thumb_3") in aff and tmpl.part_names.index("thumb_1") not in aff
+
+
+def test_sequences_are_joint_angle_interpolation(tmpl):
+    for name in data_synth.motion_names(tmpl):
+        K = tmpl.motions[name]
+        frames = 2 * (len(K) - 1) + 1  # keyframes at even frames, midpoints at odd ones
+        P, S = data_synth.sequence(tmpl, name, frames)
+        assert S.shape == (frames, len(tmpl.V), 3)
+        np.testing.assert_array_equal(S[0], tmpl.V)
+        np.testing.assert_allclose(P[::2], K, atol=1e-12)
+        np.testing.assert_allclose(P[1::2], 0.5 * (K[:-1] + K[1:]), atol=1e-12)
+        np.testing.assert_allclose(S[1], tmpl.pose(0.5 * K[1]), atol=1e-12)
+        assert not any(data_synth.self_intersects(s, tmpl.F) for s in S), name
+
+
+def test_scan_lies_on_posed_surface():
+    T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    p = data_synth.sample_poses(T, 1, np.random.default_rng(4))[0]
+    X = T.pose(p)
+    diag = np.linalg.norm(np.ptp(X, axis=0))
+    clean = data_synth.scan(T, p, seed=0, noise=0.0, holes=0)
+    assert len(clean.V) != len(T.V)
+    A = clean.aligned()
+    assert not np.allclose(A, clean.V)  # the misalignment was applied and is undone
+
+    def chamfer(X, F, Y, G):
+        a = np.sqrt(igl.point_mesh_squared_distance(X, Y, G)[0]).mean()
+        b = np.sqrt(igl.point_mesh_squared_distance(Y, X, F)[0]).mean()
+        return 0.5 * (a + b)
+
+    # both meshes discretise the same surface: at rest their gap is the chord error of the coarser
+    # mesh; posing must not increase it (the scan is the same posed surface, not just a similar one)
+    S = data_synth.make_template("hand", faces=2 * len(T.F))
+    base = chamfer(T.V, T.F, S.V, S.F)
+    mean_edge = np.linalg.norm(T.V[T.F[:, 0]] - T.V[T.F[:, 1]], axis=1).mean()
+    assert base < 0.1 * mean_edge
+    assert chamfer(X, T.F, A, clean.F) < 1.3 * base
+    noisy = data_synth.scan(T, p, seed=1, noise=0.002, holes=2)
+    A = noisy.aligned()
+    d = np.sqrt(igl.point_mesh_squared_distance(A, X, T.F)[0])
+    assert d.mean() < 3 * 0.002 * diag and len(noisy.F) < len(clean.F)
+    assert len(igl.boundary_facets(noisy.F)[0]) > 0  # holes are open boundaries
+
+
+def test_identity_variation():
+    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], identity={"scale": 1.1})
+    np.testing.assert_allclose(np.ptp(b.V, axis=0) / np.ptp(a.V, axis=0), 1.1, rtol=0.03)
+    r = np.random.default_rng(0)
+    idn = data_synth.sample_identity("body", r)
+    assert set(idn) == set(data_synth.families.IDENTITY_RANGES["body"])
+
+
+def test_clear_errors():
+    T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    with pytest.raises(ValueError, match="unknown family"):
+        data_synth.make_template("tail")
+    with pytest.raises(ValueError, match="too small"):
+        data_synth.make_template("hand", faces=100)
+    with pytest.raises(ValueError, match="unknown part"):
+        data_synth.partial_pose(T, np.zeros(T.n_params), "tail")
+    with pytest.raises(ValueError, match="shape"):
+        T.pose(np.zeros(3))
+    with pytest.raises(ValueError, match="outside its limits"):
+        T.pose(np.full(T.n_params, 5.0))
+    with pytest.raises(ValueError, match="unknown identity"):
+        data_synth.make_template("hand", identity={"tail": 1.0})
+    with pytest.raises(ValueError, match="outside"):
+        data_synth.make_template("hand", identity={"scale": 3.0})
+    with pytest.raises(ValueError, match="unknown motion"):
+        data_synth.sequence(T, "moonwalk", 5)
+    with pytest.raises(ValueError, match="frames"):
+        data_synth.sequence(T, "fist", 1)
+    with pytest.raises(ValueError, match="n must be >= 3"):
+        data_synth.make_dataset("hand", 2, 0, "/nonexistent", faces=SMALL_FACES["hand"], progress=False)
+
+
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    return subprocess.run([sys.executable, "-m", "data_synth", *args], capture_output=True, text=True, env=env)
+
+
+def _tree_bytes(root):
+    out = {}
+    for dp, _, fs in os.walk(root):
+        for f in fs:
+            p = os.path.join(dp, f)
+            out[os.path.relpath(p, root)] = open(p, "rb").read()
+    return out
+
+
+def test_cli_same_seed_same_bytes(tmp_path):
+    args = ["make", "--family", "hand", "--n", "6", "--faces", str(SMALL_FACES["hand"]), "--frames", "3", "--scans", "1", "--quiet"]
+    for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
+        r = _cli(*args, "--seed", seed, "--out", str(tmp_path / name))
+        assert r.returncode == 0, r.stderr
+    a, b, c = (_tree_bytes(tmp_path / n) for n in "abc")
+    assert set(a) >= {"dataset.json", "shapes.npz", "sequences/fist.npz", "partials/partials.npz", "scans/scan_000.ply"}
+    assert a == b
+    assert a["shapes.npz"] != c["shapes.npz"]
+    r = _cli("make", "--family", "hand", "--n", "2", "--out", str(tmp_path / "d"))
+    assert r.returncode == 2 and "n must be >= 3" in r.stderr
