@@ -1,7 +1,7 @@
 """Public generator API: templates, random poses, named motions, partial poses.
 
 >>> import numpy as np, data_synth
->>> T = data_synth.make_template("hand", faces=600)
+>>> T = data_synth.make_template("hand", faces=900)
 >>> P = data_synth.sample_poses(T, 4, np.random.default_rng(0))
 >>> T.pose(P).shape == (4, len(T.V), 3)
 True
