@@ -17,7 +17,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 import data_synth  # noqa: E402
 
 MOTIONS = {"hand": ["fist", "spread"], "body": ["walk", "jump"], "face": ["smile", "surprise"]}
-VIEW = {"hand": (70, -100), "body": (8, -70), "face": (8, -65)}
+VIEW = {"hand": (70, -100), "body": (8, -70), "face": (5, -75)}
+ZOOM = {"hand": 1.0, "body": 1.0, "face": 0.7}
 
 
 def draw(ax, V, F, labels, family):
@@ -31,7 +32,7 @@ def draw(ax, V, F, labels, family):
     col = np.array(cmap(labels[F[:, 0]] % 20))[:, :3] * 0.55 + 0.45
     ax.add_collection3d(Poly3DCollection(T, facecolors=col * shade[:, None], edgecolors="none"))
     c = (X.max(0) + X.min(0)) / 2
-    r = (X.max(0) - X.min(0)).max() / 2
+    r = (X.max(0) - X.min(0)).max() / 2 * ZOOM[family]
     ax.set_xlim(c[0] - r, c[0] + r)
     ax.set_ylim(c[1] - r, c[1] + r)
     ax.set_zlim(c[2] - r, c[2] + r)
