@@ -6,7 +6,7 @@ widget outputs) the test opens it in JupyterLab, runs all cells and asserts that
 - no cell raised and no output shows a widget error ("Click to show javascript error", "Error
   displaying widget"), and the browser console has no error from our code (widgets, three.js),
 - every visible 3D canvas draws: a sizeable fraction of its pixels differ from the background,
-- dragging each slider handle changes the drawn pixels of some 3D view,
+- dragging each slider handle changes the drawn pixels of a 3D view of the same output,
 - setting each slider's value from the kernel changes the drawn pixels of some 3D view.
 
 Screenshots go to ``artifacts/browser/`` (gitignored). The browser is Debian's ``chromium``
@@ -235,6 +235,11 @@ _sl = sorted((x for x in list(_inst.values()) if isinstance(x, (_w.FloatSlider, 
               and x.comm is not None), key=lambda x: x.model_id)
 print(_j.dumps([x.model_id for x in _sl]))
 """
+PY_RENDERERS = """
+import pythreejs as _p3
+from ipywidgets.widgets.widget import _instances as _inst
+print(sum(isinstance(x, _p3.Renderer) and x.comm is not None for x in list(_inst.values())))
+"""
 PY_SET = """
 from ipywidgets.widgets.widget import _instances as _inst
 _x = _inst[{mid!r}]
@@ -247,8 +252,14 @@ def _canvases(page):
     return page.locator("div.jupyter-widget.jupyter-threejs canvas >> visible=true")
 
 
-def _shots(page):
-    loc = _canvases(page)
+def _views(page):
+    # one element per 3D view; pythreejs keeps at most 8 live WebGL canvases and shows the
+    # others as a frozen image until they draw again, so screenshot the view, not the canvas
+    return page.locator("div.jupyter-widget.jupyter-threejs >> visible=true")
+
+
+def _shots(page, scope=None):
+    loc = (scope or page).locator("div.jupyter-widget.jupyter-threejs >> visible=true")
     shots = []
     for i in range(loc.count()):
         el = loc.nth(i)
@@ -257,13 +268,14 @@ def _shots(page):
     return shots
 
 
-def _wait_change(page, before, timeout=8.0):
-    """Poll the canvases until some view changed by CHANGED_FRACTION; return the largest change."""
+def _wait_change(page, before, scope=None, timeout=8.0):
+    """Poll the views (of ``scope``, default the page) until one changed by CHANGED_FRACTION;
+    return the largest change."""
     deadline = time.time() + timeout
     best = 0.0
     while time.time() < deadline:
-        page.wait_for_timeout(400)
-        after = _shots(page)
+        page.wait_for_timeout(300)
+        after = _shots(page, scope)
         best = max(changed_fraction(a, b) for a, b in zip(before, after)) if after else 0.0
         if best >= CHANGED_FRACTION:
             break
@@ -277,6 +289,7 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
     ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
     page = ctx.new_page()
     console = []
+    report = {"drawn": [], "drag_changed": [], "kernel_set_changed": []}
     page.on("console", lambda m: console.append((m.type, m.text)))
     page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
     try:
@@ -296,38 +309,43 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
         shown = [e for e in WIDGET_ERRORS if e in body]
         assert not shown, f"widget errors in the outputs: {shown}"
 
-        canvases = _canvases(page)
-        n = canvases.count()
-        assert n > 0, "no visible 3D canvas"
+        assert _canvases(page).count() > 0, "no visible 3D canvas"
+        n_views = _views(page).count()
+        expected = int(page.evaluate(JS_EXEC, PY_RENDERERS).strip().splitlines()[-1])
+        assert n_views >= expected, f"{n_views} 3D views on the page, the kernel made {expected} renderers"
         shots = _shots(page)
         for i, img in enumerate(shots):
             from PIL import Image
 
             Image.fromarray(img.astype(np.uint8)).save(ARTIFACTS / f"{name}_view{i}.png")
             frac = drawn_fraction(img)
+            report["drawn"].append(round(frac, 4))
             assert frac > DRAWN_FRACTION, f"3D view {i} draws only {100 * frac:.1f}% non-background pixels"
 
         # drag every slider handle
         handles = page.locator(".noUi-handle >> visible=true")
         n_handles = handles.count()
         assert n_handles > 0, "no slider in a widget notebook"
-        drags = []
         for i in range(n_handles):
             h = handles.nth(i)
+            # the views of the same output (the widget this slider belongs to)
+            scope = h.locator("xpath=ancestor::div[contains(@class,'jp-OutputArea-output')][1]")
+            assert scope.locator("div.jupyter-widget.jupyter-threejs").count() > 0, \
+                f"slider {i} is not in an output with a 3D view"
+            before = _shots(page, scope)           # (scrolls the page: measure the handle after)
             h.scroll_into_view_if_needed()
             box = h.bounding_box()
             track = h.locator("xpath=ancestor::div[contains(@class,'noUi-target')]").bounding_box()
             x0, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
             left = x0 - track["x"] < 0.5 * track["width"]
             x1 = track["x"] + (0.75 if left else 0.25) * track["width"]
-            before = _shots(page)
             page.mouse.move(x0, y)
             page.mouse.down()
             page.mouse.move((x0 + x1) / 2, y, steps=4)
             page.mouse.move(x1, y, steps=4)
             page.mouse.up()
-            change = _wait_change(page, before)
-            drags.append(change)
+            change = _wait_change(page, before, scope)
+            report["drag_changed"].append(round(change, 4))
             page.screenshot(path=str(ARTIFACTS / f"{name}_drag{i}.png"))
             assert change >= CHANGED_FRACTION, \
                 f"dragging slider {i} changed only {100 * change:.2f}% of the pixels of any 3D view"
@@ -341,6 +359,7 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
             res = page.evaluate(JS_EXEC, PY_SET.format(mid=mid))
             assert "ERROR" not in res, res
             change = _wait_change(page, before)
+            report["kernel_set_changed"].append(round(change, 4))
             page.screenshot(path=str(ARTIFACTS / f"{name}_kernel{i}.png"))
             assert change >= CHANGED_FRACTION, \
                 f"setting slider {mid} from the kernel changed only {100 * change:.2f}% of the pixels"
@@ -349,6 +368,7 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
                 and not any(k in m for k in CONSOLE_NOISE)]
         assert not ours, f"console errors: {ours[:5]}"
     finally:
+        (ARTIFACTS / f"{name}_pixels.json").write_text(json.dumps(report, indent=1))
         (ARTIFACTS / f"{name}_console.log").write_text("\n".join(f"[{t}] {m}" for t, m in console))
         try:
             page.evaluate("() => window.jupyterapp && window.jupyterapp.shell.currentWidget && "

@@ -108,6 +108,13 @@ def test_camera_sees_bounding_box(sphere):
             assert max(np.ptp(ndc[:, 0]), np.ptp(ndc[:, 1])) > 0.5
     v = plot(V, F)
     assert np.allclose(v.controls.target, 0.5 * (V.min(0) + V.max(0)))
+    # the pythreejs camera looks at the target: its local -z axis, rotated, points there
+    from scipy.spatial.transform import Rotation
+    fwd = Rotation.from_quat(v.camera.quaternion).apply([0.0, 0.0, -1.0])
+    to_target = np.asarray(v.controls.target) - np.asarray(v.camera.position)
+    assert np.allclose(fwd, to_target / np.linalg.norm(to_target), atol=1e-9)
+    assert np.allclose(Rotation.from_quat(v.camera.quaternion).apply([0.0, 1.0, 0.0]) @ [0, 0, 1], 0,
+                       atol=0.5)
 
 
 def test_linked_cameras_share_camera(sphere):

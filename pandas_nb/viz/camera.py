@@ -84,6 +84,24 @@ def fit_camera(V, fov=30.0, aspect=1.0, elev=15.0, azim=30.0, margin=1.05):
                      near=max(dist - 2 * radius, dist * 1e-3), far=dist + 2 * radius)
 
 
+def look_at_quaternion(position, target, up):
+    """(4,) quaternion (x, y, z, w), three.js order, of a camera at ``position`` looking at
+    ``target`` with ``up`` (three.js cameras look along their local -z, local y up).
+
+    >>> q = look_at_quaternion([0, 0, 5], [0, 0, 0], [0, 1, 0])
+    >>> np.allclose(q, [0, 0, 0, 1])
+    True
+    """
+    from scipy.spatial.transform import Rotation
+
+    back = np.asarray(position, dtype=np.float64) - np.asarray(target, dtype=np.float64)
+    back /= np.linalg.norm(back)
+    right = np.cross(up, back)
+    right /= np.linalg.norm(right)
+    up2 = np.cross(back, right)
+    return Rotation.from_matrix(np.stack([right, up2, back], axis=1)).as_quat()
+
+
 def project(points, cam):
     """Project (k, 3) points with a :class:`CameraFit` to normalised device coordinates.
 

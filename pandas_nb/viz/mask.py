@@ -175,7 +175,10 @@ class MaskEditor:
         self.picker.observe(self._on_pick, names=["point"])
         for w in [*self.part_boxes, self.ball_box, self.radius_slider, self.falloff_slider]:
             w.observe(self._on_control, names="value")
-        controls = W.VBox([W.HTML("<b>parts</b>"), *self.part_boxes, self.ball_box,
+        columns = 3 if len(self.part_boxes) > 6 else 1
+        parts = W.GridBox(self.part_boxes, layout=W.Layout(
+            grid_template_columns=f"repeat({columns}, max-content)", grid_gap="0px 12px"))
+        controls = W.VBox([W.HTML("<b>parts</b>"), parts, self.ball_box,
                            self.radius_slider, self.falloff_slider, self.status])
         self.widget = W.HBox([self.viewer.widget, controls])
         self._recompute()

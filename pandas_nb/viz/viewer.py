@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import bounding_box, fit_camera
+from .camera import fit_camera, look_at_quaternion
 from .colors import resolve_colors
 
 
@@ -106,7 +106,8 @@ class Viewer:
         self.camera = camera
         self.controls = p3.OrbitControls(controlling=camera, target=list(camera._pandas_target))
         self.renderer = p3.Renderer(camera=camera, scene=self.scene, controls=[self.controls],
-                                    width=int(width), height=int(height), antialias=True)
+                                    width=int(width), height=int(height), antialias=True,
+                                    layout=W.Layout(width=f"{int(width)}px", height=f"{int(height)}px"))
         self.wireframe_box = W.Checkbox(value=bool(wireframe), description="wireframe", indent=False)
         W.link((self.wireframe_box, "value"), (self.wire, "visible"))
         self.widget = W.VBox([self.renderer, self.wireframe_box]) if controls else self.renderer
@@ -204,8 +205,11 @@ def make_camera(V, aspect=1.0, elev=15.0, azim=30.0, fov=30.0):
     import pythreejs as p3
 
     fit = fit_camera(V, fov=fov, aspect=aspect, elev=elev, azim=azim)
+    # the orientation is set here too: OrbitControls only applies its target on the first drag
+    quat = look_at_quaternion(fit.position, fit.target, fit.up)
     cam = p3.PerspectiveCamera(position=fit.position.tolist(), up=fit.up.tolist(), fov=fit.fov,
-                               aspect=fit.aspect, near=fit.near, far=fit.far)
+                               aspect=fit.aspect, near=fit.near, far=fit.far,
+                               quaternion=quat.tolist())
     cam._pandas_target = fit.target
     cam._pandas_fit = fit
     return cam
