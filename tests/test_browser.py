@@ -7,7 +7,8 @@ widget outputs) the test opens it in JupyterLab, runs all cells and asserts that
   displaying widget"), and the browser console has no error from our code (widgets, three.js),
 - every visible 3D canvas draws: a sizeable fraction of its pixels differ from the background,
 - dragging each slider handle changes the drawn pixels of a 3D view of the same output,
-- setting each slider's value from the kernel changes the drawn pixels of some 3D view.
+- setting each slider's value from the kernel changes the drawn pixels of some 3D view,
+- double-clicking the mesh of each mask editor (a pythreejs Picker) moves its ball and the colours.
 
 Screenshots go to ``artifacts/browser/`` (gitignored). The browser is Debian's ``chromium``
 (``/usr/bin/chromium``); where it or the Python ``playwright`` package is missing the test is
@@ -240,6 +241,12 @@ import pythreejs as _p3
 from ipywidgets.widgets.widget import _instances as _inst
 print(sum(isinstance(x, _p3.Renderer) and x.comm is not None for x in list(_inst.values())))
 """
+PY_EDITORS = """
+import json as _j
+from pandas_nb.viz import MaskEditor as _ME
+print(_j.dumps([[k, -1 if v.center is None else int(v.center)] for k, v in list(globals().items())
+                if isinstance(v, _ME) and not k.startswith("_")]))
+"""
 PY_SET = """
 from ipywidgets.widgets.widget import _instances as _inst
 _x = _inst[{mid!r}]
@@ -363,6 +370,32 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
             page.screenshot(path=str(ARTIFACTS / f"{name}_kernel{i}.png"))
             assert change >= CHANGED_FRACTION, \
                 f"setting slider {mid} from the kernel changed only {100 * change:.2f}% of the pixels"
+
+        # mask editors: a double-click on the mesh (pythreejs Picker) moves the ball's centre
+        editors = json.loads(page.evaluate(JS_EXEC, PY_EDITORS).strip().splitlines()[-1])
+        views = page.locator(".pandas-nb-mask-editor div.jupyter-widget.jupyter-threejs >> visible=true")
+        assert views.count() == len(editors), f"{views.count()} mask editor views, {len(editors)} editors"
+        for i, (var, centre) in enumerate(editors):
+            view = views.nth(i)
+            before = _shots(page, view.locator("xpath=.."))
+            view.scroll_into_view_if_needed()
+            img = before[0]
+            ys, xs = np.nonzero(np.abs(img - img[0, 0]).max(axis=2) > 12)   # a pixel on the mesh,
+            pick = np.argmin((xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2)  # near its middle
+            box = view.bounding_box()
+            page.mouse.dblclick(box["x"] + xs[pick] + 0.5, box["y"] + ys[pick] + 0.5)
+            new = centre
+            for _ in range(20):
+                page.wait_for_timeout(300)
+                new = int(page.evaluate(JS_EXEC, f"print({var}.center if {var}.center is not None else -1)")
+                          .strip().splitlines()[-1])
+                if new != centre:
+                    break
+            assert new != centre, f"double-clicking the mesh of {var} did not move the ball (centre {centre})"
+            change = _wait_change(page, before, view.locator("xpath=.."))
+            report["pick_changed"] = report.get("pick_changed", []) + [round(change, 4)]
+            page.screenshot(path=str(ARTIFACTS / f"{name}_pick{i}.png"))
+            assert change >= CHANGED_FRACTION, f"picking on {var} changed only {100 * change:.2f}% of the pixels"
 
         ours = [(t, m) for t, m in console if t in ("error", "pageerror")
                 and not any(k in m for k in CONSOLE_NOISE)]

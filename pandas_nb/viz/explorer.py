@@ -82,6 +82,7 @@ class CodeExplorer:
         self.reset_button = W.Button(description="reset")
         self.reset_button.on_click(lambda _: self.set(np.zeros(k)))
         self.widget = W.HBox([self.viewer.widget, W.VBox([*self.sliders, self.reset_button])])
+        self.widget.add_class("pandas-nb-code-explorer")     # CSS hook (the browser test finds widgets by it)
         self._apply()
 
     @property

@@ -159,7 +159,8 @@ class MaskEditor:
         view.setdefault("controls", False)
         view.setdefault("static_fallback", False)
         self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **view)
-        self.part_boxes = [W.Checkbox(value=False, description=name, indent=False)
+        self.part_boxes = [W.Checkbox(value=False, description=name, indent=False,
+                                      layout=W.Layout(width="auto"))
                            for name in self.part_names]
         self.ball_box = W.Checkbox(value=True, description="ball (double-click the mesh)", indent=False)
         r0 = 0.15 * diag if radius is None else float(radius)
@@ -181,6 +182,7 @@ class MaskEditor:
         controls = W.VBox([W.HTML("<b>parts</b>"), parts, self.ball_box,
                            self.radius_slider, self.falloff_slider, self.status])
         self.widget = W.HBox([self.viewer.widget, controls])
+        self.widget.add_class("pandas-nb-mask-editor")     # CSS hook (the browser test finds widgets by it)
         self._recompute()
 
     # -- maths ----------------------------------------------------------------------------

@@ -59,6 +59,7 @@ class PoseMixer:
             d.observe(self._on_change, names="value")
         self.status = W.HTML()
         self.widget = W.HBox([self.viewer.widget, W.VBox([*self.dropdowns.values(), self.status])])
+        self.widget.add_class("pandas-nb-pose-mixer")     # CSS hook (the browser test finds widgets by it)
         self._apply()
 
     @property

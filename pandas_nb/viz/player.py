@@ -84,6 +84,7 @@ class InterpolationPlayer:
         self.play.observe(self._on_play, names="value")
         self.t_slider.observe(self._on_t, names="value")
         self.widget = W.VBox([self.row.widget, W.HBox([self.play, self.t_slider])])
+        self.widget.add_class("pandas-nb-player")     # CSS hook (the browser test finds widgets by it)
 
     # -- frames ---------------------------------------------------------------------------
     def _decode_checked(self, k):
