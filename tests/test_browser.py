@@ -8,6 +8,7 @@ widget outputs) the test opens it in JupyterLab, runs all cells and asserts that
 - every visible 3D canvas draws: a sizeable fraction of its pixels differ from the background,
 - dragging each slider handle changes the drawn pixels of a 3D view of the same output,
 - setting each slider's value from the kernel changes the drawn pixels of some 3D view,
+- orbiting the first view of a row with linked cameras turns the other views of the row,
 - double-clicking the mesh of each mask editor (a pythreejs Picker) moves its ball and the colours.
 
 Screenshots go to ``artifacts/browser/`` (gitignored). The browser is Debian's ``chromium``
@@ -71,7 +72,10 @@ def _missing(reason):
 
 
 def _chromium():
-    for candidate in (os.environ.get("PANDAS_NB_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium")):
+    """Path of the Chromium binary: $PANDAS_NB_CHROMIUM when set, else Debian's, else on PATH."""
+    if os.environ.get("PANDAS_NB_CHROMIUM"):
+        return os.environ["PANDAS_NB_CHROMIUM"] if Path(os.environ["PANDAS_NB_CHROMIUM"]).exists() else None
+    for candidate in ("/usr/bin/chromium", shutil.which("chromium")):
         if candidate and Path(candidate).exists():
             return candidate
     return None
@@ -370,6 +374,34 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
             page.screenshot(path=str(ARTIFACTS / f"{name}_kernel{i}.png"))
             assert change >= CHANGED_FRACTION, \
                 f"setting slider {mid} from the kernel changed only {100 * change:.2f}% of the pixels"
+
+        # linked cameras: orbiting the first view of a row turns the others too
+        rows = page.locator(".pandas-nb-linked")
+        for i in range(rows.count()):
+            row = rows.nth(i)
+            views = row.locator("div.jupyter-widget.jupyter-threejs")
+            if views.count() < 2:
+                continue
+            before = _shots(page, row)
+            first = views.nth(0)
+            first.scroll_into_view_if_needed()
+            box = first.bounding_box()
+            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            page.mouse.move(cx, cy)
+            page.mouse.down()
+            page.mouse.move(cx + 0.3 * box["width"], cy, steps=8)
+            page.mouse.up()
+            deadline, others = time.time() + 8, 0.0
+            while time.time() < deadline:
+                page.wait_for_timeout(300)
+                after = _shots(page, row)
+                others = min(changed_fraction(a, b) for a, b in zip(before[1:], after[1:]))
+                if others >= CHANGED_FRACTION:
+                    break
+            report["orbit_linked_changed"] = report.get("orbit_linked_changed", []) + [round(others, 4)]
+            page.screenshot(path=str(ARTIFACTS / f"{name}_orbit{i}.png"))
+            assert others >= CHANGED_FRACTION, \
+                f"orbiting view 0 of linked row {i} changed the other views by only {100 * others:.2f}%"
 
         # mask editors: a double-click on the mesh (pythreejs Picker) moves the ball's centre
         editors = json.loads(page.evaluate(JS_EXEC, PY_EDITORS).strip().splitlines()[-1])

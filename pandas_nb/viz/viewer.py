@@ -277,6 +277,9 @@ class Row:
         for v in self.viewers:
             W.link((self.wireframe_box, "value"), (v.wire, "visible"))
         self.widget = W.VBox([W.HBox(boxes), self.wireframe_box])
+        self.widget.add_class("pandas-nb-row")        # CSS hooks (the browser test finds rows by them)
+        if link_cameras:
+            self.widget.add_class("pandas-nb-linked")
 
     def __getitem__(self, i):
         return self.viewers[i]
