@@ -169,4 +169,4 @@ class InterpolationPlayer:
     def _repr_mimebundle_(self, **kwargs):
         from .viewer import widget_bundle
 
-        return widget_bundle(self.widget, self.row.viewers, **kwargs)
+        return widget_bundle(self.widget, self.row.viewers, titles=self.row.titles, **kwargs)

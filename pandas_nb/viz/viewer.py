@@ -179,9 +179,10 @@ class Viewer:
         return widget_bundle(self.widget, [self] if self.static_fallback else [], **kwargs)
 
 
-def widget_bundle(widget, viewers, **kwargs):
+def widget_bundle(widget, viewers, titles=None, **kwargs):
     """Mime bundle of ``widget`` plus, when ``viewers`` is not empty, an ``image/png`` picture of them
-    side by side, so a notebook saved with outputs shows a picture where no widget manager runs."""
+    side by side (with ``titles``), so a notebook saved with outputs shows a picture where no
+    widget manager runs."""
     import base64
 
     bundle = widget._repr_mimebundle_(**kwargs)
@@ -190,7 +191,7 @@ def widget_bundle(widget, viewers, **kwargs):
 
         png = render_row([(v.V, v.F, v.rgb) for v in viewers],
                          ons=[v.colors_on for v in viewers], elev=viewers[0].elev,
-                         azim=viewers[0].azim, size=(3.0, 3.0))
+                         azim=viewers[0].azim, size=(3.0, 3.0), titles=titles)
         bundle = dict(bundle)
         bundle["image/png"] = base64.b64encode(png).decode("ascii")
     return bundle
@@ -268,6 +269,7 @@ class Row:
                                        height=height, camera=camera, controls=False,
                                        static_fallback=False, **shading))
         self.static_fallback = bool(static_fallback)
+        self.titles = None if titles is None else list(titles)
         boxes = []
         for i, v in enumerate(self.viewers):
             label = W.HTML(f"<b>{titles[i]}</b>") if titles is not None else W.HTML("")
@@ -292,7 +294,8 @@ class Row:
         self.viewers[i].update(vertices=vertices, colors=colors)
 
     def _repr_mimebundle_(self, **kwargs):
-        return widget_bundle(self.widget, self.viewers if self.static_fallback else [], **kwargs)
+        return widget_bundle(self.widget, self.viewers if self.static_fallback else [],
+                             titles=self.titles, **kwargs)
 
 
 def plot_row(meshes, titles=None, link_cameras=True, **shading):
