@@ -23,6 +23,7 @@ from .api import (
     sequence,
     sequence_params,
     template_report,
+    with_identity,
 )
 from .families import sample_identity
 from .template import Dof, Template
@@ -30,7 +31,7 @@ from .template import Dof, Template
 __all__ = [
     "FAMILIES", "Dof", "Template", "default_faces", "family_spec", "make_template", "motion_names",
     "partial_pose", "sample_identity", "sample_poses", "self_intersects", "sequence", "sequence_params",
-    "template_report",
+    "template_report", "with_identity",
 ]
 from .dataset import make_dataset  # noqa: E402
 from .scan import scan  # noqa: E402

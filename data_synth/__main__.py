@@ -20,13 +20,14 @@ def main(argv=None):
     mk.add_argument("--faces", type=int, default=None, help="template face count (default: the family's)")
     mk.add_argument("--frames", type=int, default=9, help="frames per named motion")
     mk.add_argument("--scans", type=int, default=4, help="number of scans of test poses")
+    mk.add_argument("--identities", type=int, default=1, help="number of distinct identities (shared connectivity)")
     mk.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     from .dataset import make_dataset
 
     try:
         out = make_dataset(args.family, args.n, args.seed, args.out, faces=args.faces, frames=args.frames,
-                           n_scans=args.scans, progress=not args.quiet)
+                           n_scans=args.scans, identities=args.identities, progress=not args.quiet)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -198,3 +198,60 @@ def template_report(template):
     rep = topology_report(template.V, template.F)
     rep.update({f"min_angle_{k}": v for k, v in min_angle_stats(template.V, template.F).items()})
     return rep
+
+
+def with_identity(template, identity, projection_iterations=4, smoothing=5):
+    """The template re-shaped to another identity, keeping its connectivity (registered identities).
+
+    Every vertex is moved by the map between the two families' meshing boxes (global and
+    per-axis scale), plus the skinning-weighted displacement of the joints
+    (``x += sum_j w_j (p'_j - p_j)``, so phalanges follow their joints when lengths change), and
+    then projected onto the new implicit surface by Newton steps (this applies the radius and
+    width changes). Weights, labels and displacement fields are recomputed at the new positions.
+
+    Args:
+        template: :class:`Template` (any identity). identity: dict, see :func:`make_template`.
+        projection_iterations: Newton steps per projection. smoothing: displacement smoothing rounds.
+
+    Returns:
+        :class:`Template` with the same ``F`` and vertex count; ValueError when the re-shaped
+        mesh would fold (a face normal turning by more than 90 degrees).
+    """
+    from .implicit import project_to_surface
+    from .remesh import _face_normals
+
+    old = family_spec(template.family, template.identity)
+    new = family_spec(template.family, identity)
+    scale = (new.hi - new.lo) / (old.hi - old.lo)
+    X0 = new.lo + (template.V - old.lo) * scale
+    X = X0
+    if len(old.part_sdfs):
+        X = X + template.weights @ (new.joints - (new.lo + (old.joints - old.lo) * scale))
+    X = project_to_surface(new.sdf, X, iterations=projection_iterations)
+    # smooth the displacement field (uniform Laplacian, Jacobi steps) and project again: removes
+    # the kinks that the projection leaves where the joint translations differ between parts
+    E = np.concatenate([template.F[:, [0, 1]], template.F[:, [1, 2]], template.F[:, [2, 0]]])
+    cnt = np.bincount(E[:, 0], minlength=len(X)).astype(float)[:, None]
+    for _ in range(smoothing):
+        D = X - X0
+        avg = np.zeros_like(D)
+        np.add.at(avg, E[:, 0], D[E[:, 1]])
+        X = project_to_surface(new.sdf, X0 + 0.5 * D + 0.5 * avg / cnt, iterations=projection_iterations)
+    n0 = _face_normals(template.V, template.F)
+    n1 = _face_normals(X, template.F)
+    if ((n0 * n1).sum(1) < 0).any():
+        raise ValueError(f"identity {identity} folds the {template.family} mesh; choose values closer to 1")
+    if new.region_weights is not None:
+        W = new.region_weights(X)
+    else:
+        W = distance_weights(np.stack([f(X) for f in new.part_sdfs], 1), new.blend_width)
+    disp = np.stack([fn(X, W) for fn in new.displacement_fns]) if new.displacement_fns else np.zeros((0,) + X.shape)
+    T = Template(
+        family=template.family, V=X, F=template.F, weights=W, part_names=list(new.part_names),
+        parents=new.parents.astype(np.int64), joints=new.joints, frames=new.frames, dofs=list(new.dofs),
+        displacements=disp, part_groups=dict(new.part_groups), motions=dict(new.motions),
+        identity=dict(new.identity), sdf=new.sdf,
+    )
+    for a in (T.V, T.weights, T.joints, T.frames, T.displacements):
+        a.flags.writeable = False
+    return T

@@ -10,7 +10,8 @@ from tqdm.auto import tqdm
 
 from pandas_nb.dataset import FORMAT, VERSION, save_npz, write_ply
 
-from .api import make_template, partial_pose, sample_poses, sequence
+from .api import make_template, partial_pose, sample_poses, sequence, with_identity
+from .families import IDENTITY_RANGES, sample_identity
 
 # the part groups whose partial poses are stored with every dataset
 PARTIAL_GROUPS = {
@@ -41,7 +42,7 @@ def split_indices(n, rng):
 
 
 def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partial_targets=2,
-                 identity=None, progress=True):
+                 identity=None, identities=1, progress=True):
     """Generate a dataset folder.
 
     Shape 0 is the rest pose (the source); shapes 1..n-1 are random poses
@@ -55,6 +56,12 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
         family: "hand", "body" or "face". n: number of shapes (>= 3). seed: int.
         out: output folder (created; existing generator files are overwritten).
         faces: template face count (default: the family's).
+        identity: identity of the source template (dict, default: the family's default).
+        identities: number of distinct identities (>= 1). With k > 1, identity 0 is the source's
+            and k - 1 more are drawn with :func:`data_synth.sample_identity`; every pose gets one at
+            random and is posed on :func:`data_synth.with_identity` (same connectivity), and
+            ``shapes.npz`` also holds ``identity (N, I) float32`` and ``identity_index (N,) int32``.
+            Sequences, partials and scans use the source identity.
 
     Returns:
         str, the output folder.
@@ -70,21 +77,33 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
     T = make_template(family, faces=faces, identity=identity)
     rng = np.random.default_rng(seed)
     splits = split_indices(n, rng)
+    if isinstance(identities, bool) or not isinstance(identities, (int, np.integer)) or identities < 1:
+        raise ValueError(f"identities must be an integer >= 1, got {identities!r}")
+    idn_templates = [T] + [with_identity(T, sample_identity(family, rng)) for _ in range(identities - 1)]
+    idn_index = np.zeros(n, np.int64)
+    idn_index[1:] = rng.integers(identities, size=n - 1)
     params = np.zeros((n, T.n_params))
+    V = np.zeros((n,) + T.V.shape)
+    V[0] = T.V
     chunk = 50
     with tqdm(total=n - 1, desc=f"{family} poses", disable=not progress) as bar:
-        for s in range(1, n, chunk):
-            e = min(n, s + chunk)
-            params[s:e] = sample_poses(T, e - s, rng)
-            bar.update(e - s)
-    params = params.astype(np.float32).astype(np.float64)  # the stored values are the truth
-    V = T.pose(params)
+        for k, U in enumerate(idn_templates):
+            idx = np.flatnonzero(idn_index == k)
+            idx = idx[idx > 0]
+            for s in range(0, len(idx), chunk):
+                sel = idx[s : s + chunk]
+                # the stored (float32) values are the truth
+                params[sel] = sample_poses(U, len(sel), rng).astype(np.float32).astype(np.float64)
+                V[sel] = U.pose(params[sel])
+                bar.update(len(sel))
     os.makedirs(out, exist_ok=True)
     for sub in ("sequences", "partials", "scans"):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
     save_npz(os.path.join(out, "shapes.npz"), {
         "V": V.astype(np.float32), "F": T.F.astype(np.int32), "labels": T.labels.astype(np.int32),
         "params": params.astype(np.float32), "weights": T.weights.astype(np.float32),
+        **({"identity": np.array([[U.identity[k] for k in sorted(U.identity)] for U in idn_templates], np.float32)[idn_index],
+            "identity_index": idn_index.astype(np.int32)} if identities > 1 else {}),
     })
     seqs = {}
     for name in sorted(T.motions):
@@ -118,7 +137,8 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
         "splits": splits, "part_names": T.part_names, "dof_names": T.dof_names,
         "generator": {"name": "data_synth", "faces": int(len(T.F)), "vertices": int(len(T.V)), "n": int(n),
                       "frames": int(frames), "identity": T.identity, "limits": T.limits.tolist(),
-                      "parents": T.parents.tolist(), "part_groups": T.part_groups},
+                      "parents": T.parents.tolist(), "part_groups": T.part_groups,
+                      "identities": int(identities), "identity_names": sorted(IDENTITY_RANGES[family])},
         "sequences": seqs, "partials": partials, "scans": scans,
     }
     with open(os.path.join(out, "dataset.json"), "w") as fh:

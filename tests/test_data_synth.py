@@ -269,3 +269,27 @@ def test_cli_same_seed_same_bytes(tmp_path):
     assert a["shapes.npz"] != c["shapes.npz"]
     r = _cli("make", "--family", "hand", "--n", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "n must be >= 3" in r.stderr
+
+
+def test_with_identity_keeps_connectivity(tmp_path):
+    T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    idn = {"scale": 1.08, "finger_length": 1.1, "finger_width": 1.06, "palm_width": 0.94}
+    U = data_synth.with_identity(T, idn)
+    np.testing.assert_array_equal(U.F, T.F)
+    assert np.abs(U.sdf(U.V)).max() < 1e-6  # on the new identity's surface
+    R = data_synth.make_template("hand", faces=SMALL_FACES["hand"], identity=idn)  # meshed from scratch
+    np.testing.assert_allclose(np.ptp(U.V, axis=0), np.ptp(R.V, axis=0), rtol=0.03)
+    assert min_angle_stats(U.V, U.F)["p1"] > 25
+    assert (U.labels == T.labels).mean() > 0.95
+    data_synth.make_dataset("hand", 8, 2, str(tmp_path), faces=SMALL_FACES["hand"], frames=2, n_scans=0,
+                            identities=3, progress=False)
+    from pandas_nb.dataset import load_dataset
+
+    d = load_dataset(tmp_path)
+    with np.load(tmp_path / "shapes.npz") as z:
+        ident, index = z["identity"], z["identity_index"]
+    assert ident.shape == (8, 4) and index[0] == 0
+    names = d.meta["generator"]["identity_names"]
+    for i in range(1, 8):
+        Ui = data_synth.with_identity(T, dict(zip(names, ident[i].astype(float))))
+        np.testing.assert_allclose(d.V[i], Ui.pose(d.params[i]), atol=1e-4)
