@@ -1,0 +1,457 @@
+"""Per-face masks: where a PaNDaS code is applied.
+
+At test time PaNDaS multiplies the shape code by a per-face mask, ``omega_j = (u_j, M_j z)``
+(DESIGN.md, step 6). A mask is a plain ``(m,) float64`` array with values in ``[0, 1]``, one
+value per face of the *source* mesh S.
+
+* **Binary masks** (values 0 or 1) are what the paper uses: a face either follows the target or
+  keeps the source's shape (identity Jacobian).
+* **Soft masks** (values strictly between 0 and 1, e.g. a geodesic ball with a falloff) are the
+  paper's stated *future work*; they are offered here so that the transition between the
+  deformed and the still part can be made gradual. A face with mask ``a`` receives the code
+  ``a z``: exactly what the whole shape receives at interpolation time ``t = a``.
+
+Masks are usually designed on vertices (a part label, a set of picked vertices, a geodesic
+distance) and then carried to faces. :func:`vertex_to_face_mask` does that with a ``rule``:
+``"mean"`` (the mean of the three vertex values, the default; a binary vertex mask then gives
+1/3 and 2/3 on the faces that straddle its border), ``"min"`` (a face is in only if all three
+vertices are in) or ``"max"`` (a face is in if any vertex is in). ``"min"`` and ``"max"`` keep
+a binary vertex mask binary.
+
+Example:
+
+>>> import numpy as np
+>>> F = np.array([[0, 1, 2], [0, 2, 3]])
+>>> vertex_to_face_mask(F, np.array([1.0, 1.0, 1.0, 0.0]))
+array([1.        , 0.66666667])
+>>> mask_from_vertices(F, 4, [0, 1, 2], rule="min")
+array([1., 0.])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import igl
+import numpy as np
+
+__all__ = [
+    "validate_mask",
+    "validate_masks",
+    "vertex_to_face_mask",
+    "mask_from_vertices",
+    "mask_from_parts",
+    "geodesic_distance",
+    "falloff_weights",
+    "geodesic_ball_mask",
+    "mask_from_array",
+    "load_mask",
+]
+
+_RULES = ("mean", "min", "max")
+_PROFILES = ("smoothstep", "linear", "cosine")
+_GEODESIC_METHODS = ("heat", "exact")
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check_faces(F, n_vertices: int | None = None) -> np.ndarray:
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise ValueError(f"F must be an (m, 3) array of triangle indices, got shape {F.shape}")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise ValueError(f"F must hold integer vertex indices, got dtype {F.dtype}")
+    F = F.astype(np.int64)
+    if F.size and F.min() < 0:
+        raise ValueError("F holds negative vertex indices")
+    if n_vertices is not None and F.size and F.max() >= n_vertices:
+        raise ValueError(f"F refers to vertex {int(F.max())} but the mesh has {n_vertices} vertices")
+    return F
+
+
+def _check_vertices(V) -> np.ndarray:
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise ValueError(f"V must be an (n, 3) array of vertex positions, got shape {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise ValueError("V holds NaN or infinite coordinates")
+    return V
+
+
+def validate_mask(mask, n_faces: int, name: str = "mask") -> np.ndarray:
+    """Check a per-face mask and return it as ``(m,) float64``.
+
+    Args:
+        mask: ``(m,)`` array-like (numpy or torch) of values in ``[0, 1]``, one per face.
+        n_faces: m, the number of faces of the source mesh.
+        name: how the error messages call the mask.
+
+    Returns:
+        ``(m,) float64`` copy of the mask.
+
+    Raises:
+        ValueError: wrong shape or length, non-numeric, NaN/inf, or values outside ``[0, 1]``.
+
+    >>> validate_mask([0, 0.5, 1], 3)
+    array([0. , 0.5, 1. ])
+    """
+    if hasattr(mask, "detach"):  # torch tensor
+        mask = mask.detach().cpu().numpy()
+    arr = np.asarray(mask)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise ValueError(f"{name} must be numeric, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array with one value per face, got shape {arr.shape}")
+    if arr.shape[0] != n_faces:
+        raise ValueError(
+            f"{name} has {arr.shape[0]} values but the source mesh has {n_faces} faces "
+            "(a mask gives one value per face of the source)"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} holds NaN or infinite values")
+    if arr.size and (arr.min() < 0.0 or arr.max() > 1.0):
+        raise ValueError(
+            f"{name} values must lie in [0, 1], got range [{arr.min():.4g}, {arr.max():.4g}]"
+        )
+    return arr.copy()
+
+
+def validate_masks(masks, n_faces: int, n_masks: int | None = None) -> np.ndarray:
+    """Check a stack of per-face masks and return it as ``(k, m) float64``.
+
+    Args:
+        masks: ``(k, m)`` array-like or a sequence of k ``(m,)`` masks.
+        n_faces: m.
+        n_masks: if given, the number k of masks expected (e.g. the number of targets).
+
+    Raises:
+        ValueError: see :func:`validate_mask`; also a wrong number of masks.
+    """
+    if hasattr(masks, "detach"):
+        masks = masks.detach().cpu().numpy()
+    if isinstance(masks, np.ndarray) and masks.ndim == 2:
+        rows = list(masks)
+    elif isinstance(masks, np.ndarray):
+        raise ValueError(f"masks must have shape (k, m), got shape {masks.shape}")
+    else:
+        rows = list(masks)
+    if len(rows) == 0:
+        raise ValueError("masks is empty: give at least one mask")
+    if n_masks is not None and len(rows) != n_masks:
+        raise ValueError(f"got {len(rows)} masks for {n_masks} targets: give one mask per target")
+    return np.stack([validate_mask(r, n_faces, name=f"masks[{i}]") for i, r in enumerate(rows)])
+
+
+# --------------------------------------------------------------------------- vertex -> face
+
+
+def vertex_to_face_mask(F, w, rule: str = "mean") -> np.ndarray:
+    """Carry a per-vertex mask to faces.
+
+    Args:
+        F: ``(m, 3) int`` faces.
+        w: ``(n,)`` per-vertex values in ``[0, 1]``.
+        rule: ``"mean"`` (mean of the three vertices), ``"min"`` (all three must be in) or
+            ``"max"`` (any vertex in).
+
+    Returns:
+        ``(m,) float64`` face mask.
+    """
+    if rule not in _RULES:
+        raise ValueError(f"rule must be one of {_RULES}, got {rule!r}")
+    w = np.asarray(w.detach().cpu().numpy() if hasattr(w, "detach") else w)
+    if w.ndim != 1:
+        raise ValueError(f"vertex mask must be 1-D (one value per vertex), got shape {w.shape}")
+    F = _check_faces(F, n_vertices=w.shape[0])
+    w = validate_mask(w, w.shape[0], name="vertex mask")
+    corner = w[F]  # (m, 3)
+    if rule == "mean":
+        return corner.mean(axis=1)
+    if rule == "min":
+        return corner.min(axis=1)
+    return corner.max(axis=1)
+
+
+def mask_from_vertices(F, n_vertices: int, vertex_ids, rule: str = "mean") -> np.ndarray:
+    """Face mask from a set of vertices (value 1 on the set, 0 elsewhere).
+
+    Args:
+        F: ``(m, 3) int`` faces.
+        n_vertices: n.
+        vertex_ids: indices of the selected vertices (any iterable of ints, or an ``(n,) bool``
+            array).
+        rule: see :func:`vertex_to_face_mask`.
+
+    Returns:
+        ``(m,) float64``.
+    """
+    ids = np.asarray(vertex_ids)
+    if ids.dtype == bool:
+        if ids.shape != (n_vertices,):
+            raise ValueError(f"boolean vertex selection must have shape ({n_vertices},), got {ids.shape}")
+        ids = np.flatnonzero(ids)
+    ids = ids.reshape(-1)
+    if ids.size and not np.issubdtype(ids.dtype, np.integer):
+        raise ValueError(f"vertex_ids must be integer indices, got dtype {ids.dtype}")
+    ids = ids.astype(np.int64)
+    if ids.size == 0:
+        raise ValueError("vertex_ids is empty: select at least one vertex")
+    if ids.min() < 0 or ids.max() >= n_vertices:
+        raise ValueError(f"vertex_ids must lie in [0, {n_vertices - 1}], got range [{ids.min()}, {ids.max()}]")
+    w = np.zeros(n_vertices)
+    w[ids] = 1.0
+    return vertex_to_face_mask(F, w, rule=rule)
+
+
+def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, rule: str = "mean") -> np.ndarray:
+    """Face mask from per-vertex part labels (e.g. ``Dataset.labels``).
+
+    Args:
+        F: ``(m, 3) int`` faces.
+        labels: ``(n,) int`` part index per vertex.
+        parts: a part (int index or name) or a sequence of them; the mask is 1 on their union.
+        part_names: names of the parts in label order (e.g. ``Dataset.part_names``); needed when
+            ``parts`` holds names.
+        rule: see :func:`vertex_to_face_mask`.
+
+    Returns:
+        ``(m,) float64``.
+
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> mask_from_parts(F, np.array([0, 0, 0, 1]), "palm", part_names=["palm", "thumb"])
+    array([1.        , 0.66666667])
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 1 or not np.issubdtype(labels.dtype, np.integer):
+        raise ValueError(f"labels must be an (n,) integer array, got shape {labels.shape} dtype {labels.dtype}")
+    if isinstance(parts, (str, int, np.integer)):
+        parts = [parts]
+    parts = list(parts)
+    if not parts:
+        raise ValueError("parts is empty: name at least one part")
+    present = set(np.unique(labels).tolist())
+    ids = []
+    for p in parts:
+        if isinstance(p, str):
+            if part_names is None:
+                raise ValueError(f"part {p!r} is a name but no part_names were given")
+            names = list(part_names)
+            if p not in names:
+                raise ValueError(f"unknown part {p!r}; known parts: {names}")
+            ids.append(names.index(p))
+        elif isinstance(p, (int, np.integer)):
+            if int(p) not in present:
+                raise ValueError(f"part index {int(p)} does not occur in labels (present: {sorted(present)})")
+            ids.append(int(p))
+        else:
+            raise ValueError(f"parts must be names or integer indices, got {p!r}")
+    return vertex_to_face_mask(F, np.isin(labels, ids).astype(np.float64), rule=rule)
+
+
+# --------------------------------------------------------------------------- geodesics
+
+
+def geodesic_distance(V, F, sources, method: str = "heat", heat_t: float | None = None) -> np.ndarray:
+    """Geodesic distance from a set of source vertices to every vertex.
+
+    Args:
+        V: ``(n, 3) float`` vertices.
+        F: ``(m, 3) int`` faces.
+        sources: vertex index or indices.
+        method: ``"heat"`` (heat method, Crane et al. 2013, ``igl.heat_geodesics_*``: fast;
+            on a regular mesh within about 2 % of the exact distance beyond a few edge lengths
+            from the sources, and off by less than one edge length near them) or ``"exact"``
+            (``igl.exact_geodesic``, MMP algorithm: slower, exact on the polyhedral surface).
+        heat_t: heat method time step; ``None`` uses libigl's default (squared mean edge length).
+
+    Returns:
+        ``(n,) float64`` distances; 0 at the sources, ``inf`` on connected components that hold
+        no source.
+    """
+    V = _check_vertices(V)
+    F = _check_faces(F, n_vertices=V.shape[0])
+    if method not in _GEODESIC_METHODS:
+        raise ValueError(f"method must be one of {_GEODESIC_METHODS}, got {method!r}")
+    src = np.unique(np.asarray(sources).reshape(-1))
+    if src.size == 0:
+        raise ValueError("sources is empty: give at least one vertex")
+    if not np.issubdtype(src.dtype, np.integer):
+        raise ValueError(f"sources must be integer vertex indices, got dtype {src.dtype}")
+    src = src.astype(np.int64)
+    if src.min() < 0 or src.max() >= V.shape[0]:
+        raise ValueError(f"sources must lie in [0, {V.shape[0] - 1}], got range [{src.min()}, {src.max()}]")
+    referenced = np.zeros(V.shape[0], dtype=bool)
+    referenced[F.reshape(-1)] = True
+    if not referenced[src].all():
+        raise ValueError(f"source vertices {src[~referenced[src]].tolist()} belong to no face")
+
+    if method == "exact":
+        empty = np.zeros(0, dtype=np.int64)
+        d = igl.exact_geodesic(V, F, src, empty, np.arange(V.shape[0], dtype=np.int64), empty)
+    else:
+        data = igl.HeatGeodesicsData()
+        if heat_t is None:
+            igl.heat_geodesics_precompute(V, F, data)
+        else:
+            if not heat_t > 0:
+                raise ValueError(f"heat_t must be positive, got {heat_t}")
+            igl.heat_geodesics_precompute(V, F, float(heat_t), data)
+        # One solve per source, then the minimum: libigl's multi-source solve shifts the whole
+        # field by the mean over the sources, which is off by up to ~30 % near them.
+        d = np.min([igl.heat_geodesics_solve(data, np.array([s], dtype=np.int64)) for s in src], axis=0)
+    d = np.asarray(d, dtype=np.float64).copy()
+    comp = np.asarray(igl.vertex_components(F))
+    if comp.shape[0] < V.shape[0]:  # trailing unreferenced vertices
+        comp = np.concatenate([comp, -1 - np.arange(V.shape[0] - comp.shape[0])])
+    reached = np.isin(comp, comp[src]) & referenced
+    d[~reached] = np.inf
+    d[src] = 0.0
+    if not np.all(np.isfinite(d[reached])):
+        raise ValueError("geodesic distance solve returned NaN/inf on the source's component (degenerate mesh?)")
+    return d
+
+
+def falloff_weights(d, radius: float, falloff: float = 0.0, profile: str = "smoothstep") -> np.ndarray:
+    """Weights of a ball with a soft border, from distances.
+
+    ``w(d) = 1`` for ``d <= radius``, ``w(d) = 0`` for ``d >= radius + falloff``, and in
+    between, with ``s = (d - radius) / falloff``:
+
+    * ``"smoothstep"``: ``w = 1 - (3 s^2 - 2 s^3)`` (C1 at both ends),
+    * ``"linear"``: ``w = 1 - s``,
+    * ``"cosine"``: ``w = (1 + cos(pi s)) / 2``.
+
+    Every profile is non-increasing in ``d``. ``falloff = 0`` gives the binary ball.
+
+    Args:
+        d: ``(n,)`` distances (``inf`` allowed).
+        radius: ball radius, > 0.
+        falloff: width of the soft border, >= 0.
+        profile: one of the names above.
+
+    Returns:
+        ``(n,) float64`` weights in ``[0, 1]``.
+
+    >>> falloff_weights(np.array([0.0, 1.0, 1.5, 2.0, 3.0]), 1.0, 1.0, "linear")
+    array([1. , 1. , 0.5, 0. , 0. ])
+    """
+    if not np.isfinite(radius) or radius <= 0:
+        raise ValueError(f"radius must be a positive finite number, got {radius}")
+    if not np.isfinite(falloff) or falloff < 0:
+        raise ValueError(f"falloff must be a finite number >= 0, got {falloff}")
+    if profile not in _PROFILES:
+        raise ValueError(f"profile must be one of {_PROFILES}, got {profile!r}")
+    d = np.asarray(d, dtype=np.float64)
+    if np.any(np.isnan(d)) or np.any(d < 0):
+        raise ValueError("distances must be >= 0 and not NaN")
+    w = (d <= radius).astype(np.float64)
+    if falloff > 0:
+        band = (d > radius) & (d < radius + falloff)
+        s = (d[band] - radius) / falloff
+        if profile == "smoothstep":
+            w[band] = 1.0 - s * s * (3.0 - 2.0 * s)
+        elif profile == "linear":
+            w[band] = 1.0 - s
+        else:
+            w[band] = 0.5 * (1.0 + np.cos(np.pi * s))
+    return w
+
+
+def geodesic_ball_mask(
+    V,
+    F,
+    center,
+    radius: float,
+    falloff: float = 0.0,
+    profile: str = "smoothstep",
+    method: str = "heat",
+    rule: str = "mean",
+    heat_t: float | None = None,
+) -> np.ndarray:
+    """Face mask of a geodesic ball around one or several vertices, with an optional soft border.
+
+    The vertex weights are :func:`falloff_weights` of :func:`geodesic_distance`; they are carried
+    to faces with ``rule`` (:func:`vertex_to_face_mask`). With ``falloff > 0`` this is a *soft*
+    mask (the paper's future work); with ``falloff = 0`` and ``rule="min"`` or ``"max"`` it is
+    binary.
+
+    Args:
+        V: ``(n, 3) float`` source vertices.
+        F: ``(m, 3) int`` source faces.
+        center: vertex index or indices at the centre of the ball.
+        radius: geodesic radius (same units as V), > 0.
+        falloff: width of the soft border, >= 0.
+        profile: ``"smoothstep"``, ``"linear"`` or ``"cosine"``.
+        method: ``"heat"`` or ``"exact"`` geodesics.
+        rule: vertex -> face rule.
+        heat_t: see :func:`geodesic_distance`.
+
+    Returns:
+        ``(m,) float64`` mask in ``[0, 1]``.
+    """
+    if not np.isfinite(radius) or radius <= 0:
+        raise ValueError(f"radius must be a positive finite number, got {radius}")
+    if not np.isfinite(falloff) or falloff < 0:
+        raise ValueError(f"falloff must be a finite number >= 0, got {falloff}")
+    d = geodesic_distance(V, F, center, method=method, heat_t=heat_t)
+    return vertex_to_face_mask(F, falloff_weights(d, radius, falloff, profile), rule=rule)
+
+
+# --------------------------------------------------------------------------- arrays and files
+
+
+def mask_from_array(mask, F, n_vertices: int, rule: str = "mean") -> np.ndarray:
+    """Interpret a 1-D array as a face mask (length m) or a vertex mask (length n).
+
+    A length-n array is carried to faces with ``rule``. When n == m the array is read as a
+    per-face mask.
+
+    Args:
+        mask: ``(m,)`` or ``(n,)`` values in ``[0, 1]``.
+        F: ``(m, 3) int`` source faces.
+        n_vertices: n.
+
+    Returns:
+        ``(m,) float64``.
+    """
+    F = _check_faces(F, n_vertices=n_vertices)
+    arr = np.asarray(mask.detach().cpu().numpy() if hasattr(mask, "detach") else mask)
+    m = F.shape[0]
+    if arr.ndim != 1:
+        raise ValueError(f"mask must be 1-D, got shape {arr.shape}")
+    if arr.shape[0] == m:
+        return validate_mask(arr, m)
+    if arr.shape[0] == n_vertices:
+        return vertex_to_face_mask(F, arr, rule=rule)
+    raise ValueError(
+        f"mask has {arr.shape[0]} values; the source mesh has {m} faces and {n_vertices} vertices "
+        "(give one value per face, or one per vertex)"
+    )
+
+
+def load_mask(path, F, n_vertices: int, rule: str = "mean") -> np.ndarray:
+    """Load a mask saved with ``numpy.save`` (per face or per vertex, see :func:`mask_from_array`).
+
+    Returns:
+        ``(m,) float64``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a ``.npy`` array, or a wrong length / range.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"mask file {path} does not exist")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except ValueError as err:  # pickled object arrays, .npz archives read as npy, garbage
+        raise ValueError(f"mask file {path} is not a plain .npy array: {err}") from err
+    if not isinstance(arr, np.ndarray):
+        raise ValueError(f"mask file {path} holds an archive, not one array (use numpy.save)")
+    try:
+        return mask_from_array(arr, F, n_vertices, rule=rule)
+    except ValueError as err:
+        raise ValueError(f"mask file {path}: {err}") from err
