@@ -6,3 +6,9 @@ Modules are small and named after the maths: :mod:`pandas_nb.mesh` (loading and 
 """
 
 __version__ = "0.1.0"
+
+# ``pandas_nb.pretrained(name)`` is the function (DESIGN.md); its module stays importable as
+# ``from pandas_nb.pretrained import resolve_checkpoint``.
+from pandas_nb.pretrained import pretrained  # noqa: E402
+
+__all__ = ["pretrained"]

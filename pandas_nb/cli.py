@@ -1,0 +1,135 @@
+"""Command line: ``python -m pandas_nb <command> ...`` (also installed as ``pandas-nb``).
+
+Commands:
+
+* ``train``: fit a PaNDaS model (:func:`pandas_nb.train.cli_main`; run ``train --help``).
+* ``interpolate``: write the frames ``gamma(t)``, ``t = 0 .. 1`` inclusive, from a source mesh
+  towards a target mesh, optionally under a per-face (or per-vertex) mask::
+
+      python -m pandas_nb interpolate --ckpt hand --source S.obj --target T.obj \\
+          [--mask MASK.npy] --frames K --out DIR
+
+  ``--ckpt`` is a checkpoint file or a shipped name (:func:`pandas_nb.pretrained`). The target
+  may have another connectivity than the source (a scan): it is encoded on its own mesh. The
+  frames are ``DIR/frame_000.obj ...`` (zero-padded so that they sort by t) plus
+  ``DIR/frames.json`` listing the files and their times.
+
+Errors in the inputs (missing files, a mask of the wrong length, ...) end the command with exit
+status 2 and a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["main", "build_parser", "run_interpolate", "frame_names"]
+
+#: commands whose arguments are parsed by another module's ``cli_main(argv)``
+_DELEGATED = {"train": ("pandas_nb.train", "fit a PaNDaS model on a dataset (see `train --help`)")}
+
+
+def frame_names(n_frames: int, prefix: str = "frame", suffix: str = ".obj") -> list[str]:
+    """File names for ``n_frames`` frames that sort by time (zero-padded, at least 3 digits).
+
+    >>> frame_names(3)
+    ['frame_000.obj', 'frame_001.obj', 'frame_002.obj']
+    >>> frame_names(1200, suffix=".ply")[-1]
+    'frame_1199.ply'
+    """
+    width = max(3, len(str(n_frames - 1)))
+    return [f"{prefix}_{i:0{width}d}{suffix}" for i in range(n_frames)]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of ``python -m pandas_nb``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pandas_nb",
+        description="PaNDaS: learned shape interpolation with localized control.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (_, help_text) in _DELEGATED.items():
+        p = sub.add_parser(name, help=help_text, add_help=False)
+        p.add_argument("args", nargs=argparse.REMAINDER)
+
+    p = sub.add_parser(
+        "interpolate",
+        help="write K frames from a source towards a target, optionally under a mask",
+        description="Write K meshes gamma(t) = decode(u, t * M * z) for t = 0 .. 1 inclusive.",
+    )
+    p.add_argument("--ckpt", required=True, help="checkpoint file, or a shipped name (hand, body, face)")
+    p.add_argument("--source", required=True, type=Path, help="source mesh S (.obj, .ply, .off)")
+    p.add_argument("--target", required=True, type=Path,
+                   help="target mesh T; any connectivity (a scan is encoded on its own mesh)")
+    p.add_argument("--mask", type=Path, default=None,
+                   help="per-face (length m) or per-vertex (length n) mask of S in [0, 1], saved with numpy.save")
+    p.add_argument("--frames", required=True, type=int, help="number of frames K >= 2 (t = 0 .. 1 inclusive)")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created)")
+    p.add_argument("--format", choices=("obj", "ply", "off"), default="obj", help="mesh format of the frames")
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
+    p.add_argument("--batch-size", type=int, default=8, help="frames decoded per solve (default 8)")
+    p.set_defaults(func=run_interpolate)
+    return parser
+
+
+def run_interpolate(args: argparse.Namespace) -> int:
+    """The ``interpolate`` command (see the module docstring). Returns the exit status."""
+    import numpy as np
+
+    from .interpolate import Interpolator
+    from .masks import load_mask
+    from .mesh import load_mesh, save_mesh
+    from .pretrained import resolve_checkpoint
+
+    if args.frames < 2:
+        raise ValueError(f"--frames must be >= 2 (the frames include t = 0 and t = 1), got {args.frames}")
+    if args.batch_size < 1:
+        raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
+    ckpt = resolve_checkpoint(args.ckpt)
+    V_S, F_S = load_mesh(args.source)
+    V_T, F_T = load_mesh(args.target)
+    mask = None if args.mask is None else load_mask(args.mask, F_S, len(V_S))
+
+    from .train import load_checkpoint  # torch and the model only once the inputs are known good
+
+    model = load_checkpoint(ckpt)
+    model = model.to(args.device).eval()
+    same = F_S.shape == F_T.shape and len(V_S) == len(V_T) and np.array_equal(F_S, F_T)
+    interp = Interpolator(model, (V_S, F_S), (V_T, F_T), mask=mask)
+    ts = np.linspace(0.0, 1.0, args.frames)
+    frames = interp.frames(ts, batch_size=args.batch_size, progress=True)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    names = frame_names(args.frames, suffix="." + args.format)
+    for name, X in zip(names, frames):
+        save_mesh(args.out / name, X, F_S)
+    meta = {
+        "ckpt": str(ckpt),
+        "source": str(args.source),
+        "target": str(args.target),
+        "target_connectivity": "same as source" if same else "different (encoded on its own mesh)",
+        "mask": None if args.mask is None else str(args.mask),
+        "t": ts.tolist(),
+        "files": names,
+    }
+    (args.out / "frames.json").write_text(json.dumps(meta, indent=2) + "\n")
+    print(f"wrote {len(names)} frames to {args.out} ({names[0]} .. {names[-1]})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point. ``argv`` defaults to ``sys.argv[1:]``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in _DELEGATED:
+        module = importlib.import_module(_DELEGATED[argv[0]][0])
+        return int(module.cli_main(argv[1:]) or 0)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"{parser.prog} {args.command}: error: {err}", file=sys.stderr)
+        return 2
