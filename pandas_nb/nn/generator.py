@@ -1,0 +1,69 @@
+r"""The Jacobian generator ``h``: per-face MLP on ``(u_j, z_j)`` giving a 3x3 deformation gradient.
+
+.. math:: J_j = I + h(u_j, z_j) - h(u_j, 0)
+
+where ``h`` is ``n_layers x (Linear(width), GroupNorm(groups), ReLU)`` then ``Linear(width, 9)``
+with a zero-initialised weight (the authors' design). The subtraction of ``h(u_j, 0)`` makes
+``J_j = I`` at ``z_j = 0`` **by construction**, whatever the weights (a zero-initialised last
+layer alone only gives the identity until the first optimiser step). To make it exact in floating
+point too (matrix products are not guaranteed to round a row identically in two calls of
+different shapes), faces whose code is exactly zero get ``J_j = I`` exactly. The last layer has
+no bias since a bias cancels in the difference.
+
+Shapes: ``u (m, l)``; ``z`` one of ``(r,)`` (same code on every face), ``(m, r)`` (per face, e.g.
+``mask[:, None] * z``), ``(B, r)`` or ``(B, m, r)`` with ``batched=True``. Output ``(m, 3, 3)`` or
+``(B, m, 3, 3)``; row ``i`` of ``J_j`` is the gradient of output coordinate ``i`` on face ``j``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+__all__ = ["JacobianGenerator"]
+
+
+class JacobianGenerator(nn.Module):
+    """See the module docstring. ``forward(u, z, batched=False) -> J``."""
+
+    def __init__(self, local_dim: int, code_dim: int, width: int = 128, n_layers: int = 4, groups: int = 4):
+        super().__init__()
+        if width % groups != 0:
+            raise ValueError(f"JacobianGenerator: width ({width}) must be divisible by groups ({groups})")
+        if n_layers < 1:
+            raise ValueError(f"JacobianGenerator: n_layers must be >= 1, got {n_layers}")
+        self.local_dim, self.code_dim = int(local_dim), int(code_dim)
+        layers: list[nn.Module] = []
+        c = self.local_dim + self.code_dim
+        for _ in range(n_layers):
+            layers += [nn.Linear(c, width), nn.GroupNorm(groups, width), nn.ReLU()]
+            c = width
+        self.hidden = nn.Sequential(*layers)
+        self.out = nn.Linear(width, 9, bias=False)
+        nn.init.zeros_(self.out.weight)
+
+    def raw(self, u: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``h(u, z)``: (..., m, 9) for ``u (m, l)`` and ``z (..., m, r)`` (no identity, no subtraction)."""
+        x = torch.cat([u.expand(*z.shape[:-1], u.shape[-1]), z], dim=-1)
+        lead = x.shape[:-1]
+        return self.out(self.hidden(x.reshape(-1, x.shape[-1]))).reshape(*lead, 9)
+
+    def forward(self, u: torch.Tensor, z: torch.Tensor, batched: bool = False) -> torch.Tensor:
+        if u.ndim != 2 or u.shape[1] != self.local_dim:
+            raise ValueError(f"JacobianGenerator: u must be (m, {self.local_dim}), got {tuple(u.shape)}")
+        m = u.shape[0]
+        z = z.to(u.dtype)
+        if z.shape[-1] != self.code_dim:
+            raise ValueError(f"JacobianGenerator: code must end with dimension {self.code_dim}, got {tuple(z.shape)}")
+        want = 3 if batched else 2
+        if z.ndim == want - 1:  # same code on every face
+            z = z.unsqueeze(-2).expand(*z.shape[:-1], m, self.code_dim)
+        if z.ndim != want or z.shape[-2] != m:
+            shapes = "(B, r) or (B, m, r)" if batched else "(r,) or (m, r)"
+            raise ValueError(f"JacobianGenerator: code must be {shapes} with m={m}, r={self.code_dim}; got {tuple(z.shape)}")
+        h0 = self.raw(u, torch.zeros(m, self.code_dim, dtype=u.dtype, device=u.device))
+        A = self.raw(u, z) - h0
+        zero = (z == 0).all(dim=-1, keepdim=True)
+        A = torch.where(zero, torch.zeros_like(A), A)
+        eye = torch.eye(3, dtype=u.dtype, device=u.device).reshape(9)
+        return (eye + A).reshape(*A.shape[:-1], 3, 3)

@@ -1,0 +1,360 @@
+r"""PaNDaS as an ``nn.Module``: local features, spectral code, Jacobian generator, Poisson solve.
+
+For a source S and a target T (see DESIGN.md, "The method in one page"):
+
+* ``u = g(S)`` (m, l): per-face local features of S (:meth:`PaNDaS.local_features`);
+* ``z = f(T) - f(S)`` (r,): the code (:meth:`PaNDaS.code`), zero when T = S;
+* ``J_j = I + h(u_j, z_j) - h(u_j, 0)`` (m, 3, 3) and ``X = Poisson_S(J)`` (n, 3)
+  (:meth:`PaNDaS.decode`). A per-face code ``z_j = M_j z`` localises the deformation; faces with
+  ``z_j = 0`` get exactly the identity Jacobian.
+
+Inputs of both feature networks are the vertex positions, centred at the area-weighted centroid
+and divided by ``config.coord_scale`` (set by training to the source's bounding-box diagonal), so
+the code does not depend on where the mesh sits in space. Jacobians are unitless, so the decoded
+shape has the source's units.
+
+Everything mesh-dependent is precomputed once in a :class:`MeshContext` by :meth:`PaNDaS.prepare`
+(operators from :func:`pandas_nb.operators.diffusion_operators`, with its disk cache, plus an
+in-memory cache keyed by the mesh's content); the Poisson factorisation is built the first time a
+context is used as a source.
+
+>>> import torch
+>>> from pandas_nb.operators import icosphere
+>>> model = PaNDaS(PaNDaSConfig.preset("tiny"))
+>>> V, F = icosphere(1)
+>>> ctx = model.prepare(V, F, cache_dir=False)
+>>> X, J = model.decode(ctx, torch.zeros(model.config.code_dim))
+>>> bool(torch.equal(J, torch.eye(3).expand(len(F), 3, 3))), bool((X - torch.as_tensor(V)).abs().max() < 1e-10)
+(True, True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from ..mesh import as_mesh_arrays, bounding_box_diagonal, face_areas, face_normals
+from ..operators import diffusion_operators
+from ..spectral import AGGREGATORS, face_values
+from .diffusion_net import DiffusionTensors, diffusion_tensors, stack_diffusion_tensors
+from .encoder import GlobalEncoder, LocalFeatureNet
+from .generator import JacobianGenerator
+
+__all__ = ["PaNDaSConfig", "MeshContext", "PaNDaS", "PRESETS"]
+
+
+@dataclass
+class PaNDaSConfig:
+    """Architecture and loss settings (JSON-able; stored in every checkpoint).
+
+    Defaults are the authors' settings; :meth:`preset` gives smaller ones.
+
+    Attributes:
+        width: DiffusionNet ``C_width`` (both networks).
+        n_blocks: DiffusionNet blocks (both networks).
+        k_eig: eigenpairs used for spectral diffusion.
+        local_dim: ``l``, local feature size per face.
+        encoder_channels: ``C``, per-face features of the global encoder before aggregation.
+        n_spectral: ``s``, eigenvectors the spectral aggregator projects on.
+        code_dim: ``r``, size of the code z.
+        gen_width, gen_layers, gen_groups: generator MLP ``gen_layers x (Linear(gen_width),
+            GroupNorm(gen_groups), ReLU)``.
+        aggregator: ``"spectral"`` (PaNDaS), ``"mean"`` or ``"max"`` (ablations).
+        degenerate_rtol: relative eigenvalue gap under which eigenvectors are pooled as one
+            eigenspace by the spectral aggregator (see :mod:`pandas_nb.spectral`).
+        lambda_n: weight of the normal term of the loss (:func:`pandas_nb.losses.pandas_loss`).
+        coord_scale: length unit of the network inputs and of the loss (training sets it to the
+            source's bounding-box diagonal; 1.0 means raw coordinates).
+        dropout: dropout probability inside DiffusionNet blocks.
+    """
+
+    width: int = 128
+    n_blocks: int = 4
+    k_eig: int = 64
+    local_dim: int = 64
+    encoder_channels: int = 32
+    n_spectral: int = 32
+    code_dim: int = 64
+    gen_width: int = 128
+    gen_layers: int = 4
+    gen_groups: int = 4
+    aggregator: str = "spectral"
+    degenerate_rtol: float = 1e-3
+    lambda_n: float = 1e-5
+    coord_scale: float = 1.0
+    dropout: float = 0.0
+
+    def __post_init__(self):
+        for name in ("width", "n_blocks", "k_eig", "local_dim", "encoder_channels", "n_spectral",
+                     "code_dim", "gen_width", "gen_layers", "gen_groups"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"PaNDaSConfig.{name} must be a positive integer, got {v!r}")
+        if self.aggregator not in AGGREGATORS:
+            raise ValueError(f"PaNDaSConfig.aggregator must be one of {sorted(AGGREGATORS)}, got {self.aggregator!r}")
+        if self.gen_width % self.gen_groups:
+            raise ValueError(f"PaNDaSConfig.gen_width ({self.gen_width}) must be divisible by gen_groups ({self.gen_groups})")
+        if not self.coord_scale > 0:
+            raise ValueError(f"PaNDaSConfig.coord_scale must be > 0, got {self.coord_scale!r}")
+        if self.lambda_n < 0 or self.degenerate_rtol < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("PaNDaSConfig: lambda_n and degenerate_rtol must be >= 0 and dropout in [0, 1)")
+
+    @property
+    def n_eigenpairs(self) -> int:
+        """Eigenpairs a :class:`MeshContext` must hold: ``max(k_eig, n_spectral)``."""
+        return max(self.k_eig, self.n_spectral)
+
+    def to_dict(self) -> dict:
+        """Plain dict of the fields."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PaNDaSConfig":
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"PaNDaSConfig: unknown settings {unknown}")
+        return cls(**d)
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "PaNDaSConfig":
+        """A named configuration (:data:`PRESETS`), optionally with fields overridden."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+        return cls(**{**PRESETS[name], **overrides})
+
+
+#: named architectures. ``paper``: the authors' settings. ``cpu-fast``: reaches the hand goal on
+#: two CPU cores in ten minutes. ``tiny``: tests and PANDAS_NB_FAST runs.
+PRESETS: dict[str, dict] = {
+    "paper": {},
+    "cpu-fast": dict(width=32, n_blocks=2, k_eig=32, local_dim=32, encoder_channels=16, n_spectral=16,
+                     code_dim=32, gen_width=64, gen_layers=3, gen_groups=4, lambda_n=1e-4),
+    "tiny": dict(width=8, n_blocks=1, k_eig=8, local_dim=8, encoder_channels=4, n_spectral=6,
+                 code_dim=8, gen_width=16, gen_layers=2, gen_groups=4, lambda_n=1e-4),
+}
+
+
+def _mesh_key(V: np.ndarray, F: np.ndarray, *params) -> str:
+    h = hashlib.sha256()
+    h.update(str(V.shape).encode() + np.ascontiguousarray(V).tobytes())
+    h.update(str(F.shape).encode() + np.ascontiguousarray(F).tobytes())
+    h.update(repr(params).encode())
+    return h.hexdigest()
+
+
+@dataclass(eq=False)
+class MeshContext:
+    """Everything PaNDaS needs about one mesh, precomputed (from :meth:`PaNDaS.prepare`).
+
+    Attributes:
+        V: (n, 3) float64 numpy vertices; F: (m, 3) int64 numpy faces; key: content hash.
+        verts: (n, 3) float64 tensor of ``V``; x_in: (n, 3) network input (centred, scaled).
+        ops: :class:`~pandas_nb.nn.diffusion_net.DiffusionTensors` in the model's dtype.
+        face_areas: (m,); face_evecs: (m, K) face values of the eigenvectors; evals: (K,).
+        face_normals: (m, 3) float64 unit normals; edges: (m, 2, 3) float64 edges
+            ``v1 - v0`` and ``v2 - v0`` of each face (the normal term of the loss).
+        bbox_diagonal: float.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    key: str
+    verts: torch.Tensor
+    x_in: torch.Tensor
+    ops: DiffusionTensors
+    face_areas: torch.Tensor
+    face_evecs: torch.Tensor
+    evals: torch.Tensor
+    face_normals: torch.Tensor
+    edges: torch.Tensor
+    bbox_diagonal: float
+    _solver: object = field(default=None, repr=False)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.V)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.F)
+
+    @property
+    def solver(self):
+        """The :class:`pandas_nb.poisson.PoissonSolver` of this mesh (factored on first use)."""
+        if self._solver is None:
+            from ..poisson import PoissonSolver
+
+            self._solver = PoissonSolver(self.V, self.F)
+        return self._solver
+
+    def component_centroids(self, X: torch.Tensor) -> torch.Tensor:
+        """(C, 3) or (B, C, 3) vertex means of ``X`` ((n, 3) or (B, n, 3)) per connected component
+        of this mesh, as float64 tensors (the translation convention of the Poisson solve)."""
+        labels = torch.as_tensor(self.solver.component_labels, device=X.device)
+        C = self.solver.n_components
+        X3 = (X if X.dim() == 3 else X[None]).to(torch.float64)
+        sums = torch.zeros(X3.shape[0], C, 3, dtype=torch.float64, device=X.device).index_add(1, labels, X3)
+        counts = torch.bincount(labels, minlength=C).to(torch.float64)
+        out = sums / counts[None, :, None]
+        return out if X.dim() == 3 else out[0]
+
+
+class PaNDaS(nn.Module):
+    """The PaNDaS model (see the module docstring). ``PaNDaS(config: PaNDaSConfig)``."""
+
+    def __init__(self, config: PaNDaSConfig | None = None, max_cached_contexts: int = 4096):
+        super().__init__()
+        self.config = PaNDaSConfig() if config is None else config
+        c = self.config
+        self.g = LocalFeatureNet(3, c.local_dim, c.width, c.n_blocks, c.dropout)
+        self.f = GlobalEncoder(3, c.encoder_channels, c.code_dim, c.width, c.n_blocks, c.aggregator,
+                               c.n_spectral, c.degenerate_rtol, c.dropout)
+        self.h = JacobianGenerator(c.local_dim, c.code_dim, c.gen_width, c.gen_layers, c.gen_groups)
+        self.max_cached_contexts = int(max_cached_contexts)
+        self._contexts: OrderedDict[str, MeshContext] = OrderedDict()
+
+    # ------------------------------------------------------------------ precomputation
+
+    @property
+    def _dtype(self) -> torch.dtype:
+        return self.h.out.weight.dtype
+
+    @property
+    def _device(self) -> torch.device:
+        return self.h.out.weight.device
+
+    def prepare(self, V, F, cache_dir=None) -> MeshContext:
+        """Precompute a :class:`MeshContext` for the mesh ``V (n, 3)``, ``F (m, 3)``.
+
+        Cached in memory by content (vertex and face bytes, eigenpair count, dtype, device) and on
+        disk by :func:`pandas_nb.operators.diffusion_operators` (``cache_dir``: its folder,
+        ``None`` for the default one, ``False`` for none).
+        """
+        V, F = as_mesh_arrays(V, F, "PaNDaS.prepare")
+        k = self.config.n_eigenpairs
+        if k > len(V):
+            raise ValueError(f"PaNDaS.prepare: the model needs {k} eigenpairs but the mesh has only {len(V)} vertices")
+        dtype, device = self._dtype, self._device
+        key = _mesh_key(V, F, k, str(dtype), str(device), self.config.coord_scale)
+        hit = self._contexts.get(key)
+        if hit is not None:
+            self._contexts.move_to_end(key)
+            return hit
+        ops = diffusion_operators(V, F, k, cache_dir=cache_dir)
+        dt = diffusion_tensors(ops, F, self.config.k_eig, dtype, device)
+        A = face_areas(V, F)
+        centroid = (ops.mass[:, None] * V).sum(0) / ops.mass.sum()
+        t = lambda a, d=dtype: torch.as_tensor(np.ascontiguousarray(a), dtype=d, device=device)  # noqa: E731
+        ctx = MeshContext(
+            V=V, F=F, key=key,
+            verts=t(V, torch.float64),
+            x_in=t((V - centroid) / self.config.coord_scale),
+            ops=dt,
+            face_areas=t(A),
+            face_evecs=t(face_values(F, ops.evecs)),
+            evals=t(ops.evals),
+            face_normals=t(face_normals(V, F), torch.float64),
+            edges=t(np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1), torch.float64),
+            bbox_diagonal=float(bounding_box_diagonal(V)),
+        )
+        self._contexts[key] = ctx
+        while len(self._contexts) > self.max_cached_contexts:
+            self._contexts.popitem(last=False)
+        return ctx
+
+    def clear_cache(self) -> None:
+        """Forget the in-memory mesh contexts."""
+        self._contexts.clear()
+
+    def _apply(self, fn, *args, **kwargs):  # .to()/.double() etc.: contexts hold old-device tensors
+        self._contexts = OrderedDict()
+        return super()._apply(fn, *args, **kwargs)
+
+    # ------------------------------------------------------------------ the three parts
+
+    def local_features(self, ctx: MeshContext) -> torch.Tensor:
+        """``u = g(S)``: (m, local_dim) per-face features of the source."""
+        return self.g(ctx.x_in, ctx.ops)
+
+    def shape_code(self, ctx: MeshContext) -> torch.Tensor:
+        """``z(T)``: (code_dim,) global code of a mesh (before the subtraction of ``z(S)``)."""
+        return self.f(ctx.x_in, ctx.ops, ctx.face_areas, ctx.face_evecs, ctx.evals)
+
+    def shape_codes(self, ctxs: list[MeshContext]) -> torch.Tensor:
+        """(B, code_dim) :meth:`shape_code` of B meshes with one connectivity, in one batched pass
+        (equal to B single calls up to float round-off)."""
+        if len(ctxs) == 1:
+            return self.shape_code(ctxs[0])[None]
+        ops = stack_diffusion_tensors([c.ops for c in ctxs])
+        st = lambda name: torch.stack([getattr(c, name) for c in ctxs])  # noqa: E731
+        return self.f(st("x_in"), ops, st("face_areas"), st("face_evecs"), st("evals"))
+
+    def code(self, ctx_S: MeshContext, ctx_T: MeshContext) -> torch.Tensor:
+        """``z = z(T) - z(S)``: (code_dim,); exactly zero when T is S."""
+        if ctx_T.key == ctx_S.key:
+            return torch.zeros(self.config.code_dim, dtype=self._dtype, device=self._device)
+        return self.shape_code(ctx_T) - self.shape_code(ctx_S)
+
+    def decode(self, ctx_S: MeshContext, z: torch.Tensor, u: torch.Tensor | None = None,
+               centroids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Deform the source by the code ``z``.
+
+        Args:
+            ctx_S: the source's context.
+            z: (code_dim,) one code for every face, or (m, code_dim) a per-face code
+                (e.g. ``mask[:, None] * z``).
+            u: (m, local_dim) precomputed :meth:`local_features` (computed when ``None``).
+            centroids: (C, 3) vertex mean of each connected component of the result (default: the
+                source's, see :mod:`pandas_nb.poisson`).
+
+        Returns:
+            X: (n, 3) float64 vertices; J: (m, 3, 3) Jacobians in the model's dtype. Where
+            ``z_j = 0``, ``J_j`` is exactly the identity; ``z = 0`` gives the source (up to the
+            float64 solve's round-off).
+        """
+        if z.dim() == 2 and z.shape[0] != ctx_S.n_faces:
+            raise ValueError(f"decode: a per-face code must be ({ctx_S.n_faces}, {self.config.code_dim}), "
+                             f"got {tuple(z.shape)} (use decode_batch for a batch of codes)")
+        if z.dim() not in (1, 2):
+            raise ValueError(f"decode: z must be (r,) or (m, r), got {tuple(z.shape)}")
+        u = self.local_features(ctx_S) if u is None else u
+        J = self.h(u, z.to(device=self._device, dtype=self._dtype))
+        X = ctx_S.solver.solve_torch(J.to(torch.float64), centroids)
+        return X, J
+
+    def decode_batch(self, ctx_S: MeshContext, Z: torch.Tensor, u: torch.Tensor | None = None,
+                     centroids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Batched :meth:`decode`: ``Z`` (B, r) or (B, m, r); centroids (C, 3) or (B, C, 3).
+
+        Returns X (B, n, 3) float64 and J (B, m, 3, 3); one factorisation, one multi-RHS solve.
+        """
+        u = self.local_features(ctx_S) if u is None else u
+        J = self.h(u, Z.to(device=self._device, dtype=self._dtype), batched=True)
+        if not torch.isfinite(J).all():
+            return torch.full((Z.shape[0], ctx_S.n_vertices, 3), float("nan"), dtype=torch.float64,
+                              device=self._device), J
+        X = ctx_S.solver.solve_torch(J.to(torch.float64), centroids)
+        return X, J
+
+    def reconstruct(self, ctx_S: MeshContext, ctx_Ts: list[MeshContext],
+                    centroids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Holistic reconstruction of several targets of one source: ``X (B, n, 3)``, ``J (B, m, 3, 3)``.
+
+        ``u`` is computed once; the codes ``z(T_b) - z(S)`` come from one batched encoder pass over
+        S and the targets (:meth:`shape_codes`; targets must share S's connectivity); one solve.
+        """
+        u = self.local_features(ctx_S)
+        codes = self.shape_codes([ctx_S, *ctx_Ts])
+        return self.decode_batch(ctx_S, codes[1:] - codes[:1], u, centroids)
+
+    def forward(self, ctx_S: MeshContext, ctx_T: MeshContext, centroids: torch.Tensor | None = None) -> torch.Tensor:
+        """``X (n, 3)``: the source deformed by the code of the target (translation: see :meth:`decode`)."""
+        return self.decode(ctx_S, self.code(ctx_S, ctx_T), centroids=centroids)[0]

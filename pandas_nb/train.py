@@ -1,0 +1,561 @@
+r"""Training PaNDaS: the loop, validation, checkpoints, distributed data parallel, the ``train`` CLI.
+
+One step takes the dataset's source pose S and ``batch_size`` targets drawn from the train split
+(all share S's connectivity, so they share S's Poisson factorisation and local features ``u``),
+reconstructs every target from its code and minimises :func:`pandas_nb.losses.pandas_loss`.
+The Poisson solve gets each target's component means, so translation is given, not learned
+(:mod:`pandas_nb.losses`). Operators of every mesh are precomputed once (and cached on disk by
+:mod:`pandas_nb.operators`).
+
+Reproducibility: the weights are initialised from ``seed``; the targets of step ``t`` on rank
+``r`` are drawn from a generator seeded by ``(seed, r, t)``, so a resumed run draws what an
+uninterrupted one would have, and the same seed and data give the same weights on CPU.
+
+Distributed: run the same command under ``torchrun --nproc_per_node N``; each process draws its
+own targets, gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, nccl on CUDA), and
+rank 0 validates, shows progress and writes checkpoints.
+
+Checkpoints (``torch.save`` of plain containers, read with ``torch.load(weights_only=True)``):
+``format``, ``version``, ``model_config`` / ``train_config`` / ``data`` / ``metrics`` / ``curves``
+(JSON strings), ``state_dict`` (float tensors), ``optimizer``, ``step``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import torch.nn as nn
+
+from .losses import pandas_loss, rms_over_diag
+from .mesh import bounding_box_diagonal
+from .nn.model import PRESETS, PaNDaS, PaNDaSConfig
+
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "train",
+    "evaluate_reconstruction",
+    "save_checkpoint",
+    "read_checkpoint",
+    "load_checkpoint",
+    "checkpoint_dir",
+    "cli_main",
+    "CHECKPOINT_FORMAT",
+]
+
+CHECKPOINT_FORMAT = "pandas-nb-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def checkpoint_dir() -> Path:
+    """Folder of the checkpoints shipped with the package (``pandas_nb/checkpoints``)."""
+    return Path(__file__).resolve().parent / "checkpoints"
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings (JSON-able; stored in checkpoints).
+
+    Attributes:
+        steps: total optimiser steps (a resumed run continues up to this number).
+        batch_size: targets per step and process, all deforming the one source.
+        lr: peak AdamW learning rate; warmup: linear warm-up steps; lr_min_ratio: the cosine
+            schedule ends at ``lr * lr_min_ratio``.
+        weight_decay: AdamW weight decay. grad_clip: max gradient norm (0: off).
+        val_every: validate (and write the checkpoint) every this many steps, and at the end.
+        max_val_shapes: validation uses at most this many val shapes (the first ones).
+        seed: initialisation and sampling seed. device: ``"cpu"`` or ``"cuda"``.
+        normalize_scale: set the model's ``coord_scale`` to the source's bounding-box diagonal.
+    """
+
+    steps: int = 2000
+    batch_size: int = 8
+    lr: float = 2e-3
+    warmup: int = 50
+    lr_min_ratio: float = 0.02
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    val_every: int = 200
+    max_val_shapes: int = 32
+    seed: int = 0
+    device: str = "cpu"
+    normalize_scale: bool = True
+
+    def __post_init__(self):
+        if self.steps < 0 or self.batch_size < 1 or self.val_every < 1 or self.warmup < 0 or self.max_val_shapes < 0:
+            raise ValueError("TrainConfig: steps, warmup, max_val_shapes must be >= 0; batch_size and val_every >= 1")
+        if not self.lr > 0 or not 0 <= self.lr_min_ratio <= 1:
+            raise ValueError(f"TrainConfig: lr must be > 0 and lr_min_ratio in [0, 1], got {self.lr}, {self.lr_min_ratio}")
+        if self.device not in ("cpu", "cuda"):
+            raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda', got {self.device!r}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(f"TrainConfig: unknown settings {unknown}")
+        return cls(**d)
+
+    def lr_at(self, step: int) -> float:
+        """Learning rate of ``step``: linear warm-up, then cosine from ``lr`` to ``lr * lr_min_ratio``."""
+        if step < self.warmup:
+            return self.lr * (step + 1) / self.warmup
+        span = max(1, self.steps - self.warmup)
+        frac = min(1.0, (step - self.warmup) / span)
+        lo = self.lr * self.lr_min_ratio
+        return lo + 0.5 * (self.lr - lo) * (1.0 + math.cos(math.pi * frac))
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns: the model (eval mode), metrics, loss curves, where it was saved."""
+
+    model: PaNDaS
+    metrics: dict
+    curves: dict
+    checkpoint: Path | None
+
+
+# ---------------------------------------------------------------------------------- helpers
+
+
+def _as_dataset(data):
+    if isinstance(data, (str, os.PathLike)):
+        from .dataset import load_dataset
+
+        return load_dataset(data)
+    for attr in ("V", "F", "source_index", "split", "fingerprint"):
+        if not hasattr(data, attr):
+            raise ValueError(f"train: data must be a dataset folder or a Dataset (missing attribute {attr!r})")
+    return data
+
+
+def _dist() -> tuple[int, int]:
+    """(rank, world_size) of the default process group, (0, 1) when not distributed."""
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def _split(ds, name: str) -> np.ndarray:
+    try:
+        idx = np.asarray(ds.split(name), dtype=np.int64)
+    except (KeyError, ValueError):
+        return np.zeros(0, dtype=np.int64)
+    return idx
+
+
+def _step_generator(seed: int, rank: int, step: int) -> torch.Generator:
+    g = torch.Generator()
+    g.manual_seed((seed * 1_000_003 + rank * 7_919 + step * 104_729) % (2**63 - 1))
+    return g
+
+
+class _ReconstructionLoss(nn.Module):
+    """``forward(ctx_S, ctx_Ts, targets (B,n,3), centroids (B,C,3), normals (B,m,3)) -> (loss, parts)``.
+
+    A module so that DistributedDataParallel can wrap it (its forward is what DDP hooks)."""
+
+    def __init__(self, model: PaNDaS):
+        super().__init__()
+        self.model = model
+
+    def forward(self, ctx_S, ctx_Ts, targets, centroids, normals):
+        X, J = self.model.reconstruct(ctx_S, ctx_Ts, centroids)
+        cfg = self.model.config
+        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.lambda_n, cfg.coord_scale)
+
+
+class _Bank:
+    """Mesh contexts of the dataset's poses, prepared once."""
+
+    def __init__(self, model: PaNDaS, ds, indices, progress: bool, cache_dir=None):
+        from tqdm.auto import tqdm
+
+        self.model, self.ds = model, ds
+        self.source = model.prepare(ds.V[ds.source_index], ds.F, cache_dir=cache_dir)
+        self.ctx = {}
+        todo = [int(i) for i in dict.fromkeys(int(i) for i in indices)]
+        for i in tqdm(todo, desc="operators", disable=not progress, leave=False):
+            self.ctx[i] = model.prepare(ds.V[i], ds.F, cache_dir=cache_dir)
+        self._centroids = {}
+
+    def batch(self, idx):
+        ctxs = [self.ctx[int(i)] for i in idx]
+        targets = torch.stack([c.verts for c in ctxs])
+        normals = torch.stack([c.face_normals for c in ctxs])
+        centroids = self.source.component_centroids(targets)
+        return ctxs, targets, centroids, normals
+
+
+@torch.no_grad()
+def evaluate_reconstruction(model: PaNDaS, data, indices, batch_size: int = 8, progress: bool = False,
+                            cache_dir=None) -> dict:
+    """Holistic reconstruction of ``data``'s poses ``indices`` from their codes.
+
+    Each pose T is encoded, decoded from the dataset's source with T's component means (translation
+    given), and compared with T. Returns ``{"n", "rms_over_diag_mean", "rms_over_diag_median",
+    "rms_over_diag_max", "mse"}`` (RMS vertex error over T's bounding-box diagonal; mse in raw
+    units squared); an empty ``indices`` gives ``{"n": 0}``.
+    """
+    ds = _as_dataset(data)
+    indices = [int(i) for i in indices]
+    if not indices:
+        return {"n": 0}
+    was_training = model.training
+    model.eval()
+    bank = _Bank(model, ds, indices, progress, cache_dir)
+    rms, sq = [], []
+    for a in range(0, len(indices), batch_size):
+        idx = indices[a:a + batch_size]
+        ctxs, targets, centroids, _ = bank.batch(idx)
+        X, _ = model.reconstruct(bank.source, ctxs, centroids)
+        diag = torch.tensor([c.bbox_diagonal for c in ctxs], dtype=X.dtype, device=X.device)
+        rms.append(((X - targets) ** 2).sum(-1).mean(-1).sqrt() / diag)
+        sq.append(((X - targets) ** 2).mean((-1, -2)))
+    model.train(was_training)
+    r = torch.cat(rms).cpu().numpy()
+    return {"n": len(indices), "rms_over_diag_mean": float(r.mean()), "rms_over_diag_median": float(np.median(r)),
+            "rms_over_diag_max": float(r.max()), "mse": float(torch.cat(sq).mean())}
+
+
+# ------------------------------------------------------------------------------ checkpoints
+
+
+def save_checkpoint(path, model: PaNDaS, train_config: TrainConfig | None = None, data_info: dict | None = None,
+                    metrics: dict | None = None, curves: dict | None = None, optimizer=None, step: int = 0) -> Path:
+    """Write a checkpoint (atomically: a temporary file, then a rename). Weights are float32."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ckpt = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model_config": json.dumps(model.config.to_dict()),
+        "train_config": json.dumps((train_config or TrainConfig()).to_dict()),
+        "data": json.dumps(data_info or {}),
+        "metrics": json.dumps(metrics or {}),
+        "curves": json.dumps(curves or {}),
+        "state_dict": {k: v.detach().to("cpu", torch.float32) if v.is_floating_point() else v.detach().cpu()
+                       for k, v in model.state_dict().items()},
+        "optimizer": optimizer.state_dict() if optimizer is not None else {},
+        "step": int(step),
+        "torch_version": torch.__version__,
+    }
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def _resolve(path_or_name) -> Path:
+    p = Path(path_or_name)
+    if p.is_file():
+        return p
+    name = str(path_or_name)
+    if "/" not in name and os.sep not in name and not name.endswith(".pt"):
+        shipped = checkpoint_dir() / f"{name}.pt"
+        if shipped.is_file():
+            return shipped
+        avail = sorted(q.stem for q in checkpoint_dir().glob("*.pt"))
+        raise FileNotFoundError(f"no checkpoint file {name!r} and no shipped checkpoint of that name (shipped: {avail})")
+    raise FileNotFoundError(f"checkpoint {str(p)!r} does not exist")
+
+
+def read_checkpoint(path_or_name, map_location="cpu") -> dict:
+    """Load and check a checkpoint file (or a shipped name such as ``"hand"``) safely.
+
+    Returns a dict with ``model_config`` (:class:`PaNDaSConfig`), ``train_config``
+    (:class:`TrainConfig`), ``data``, ``metrics``, ``curves`` (dicts), ``state_dict``,
+    ``optimizer``, ``step``, ``path``. Raises ``ValueError`` for a file that is not a readable
+    pandas-nb checkpoint (corrupt, another format, missing entries, inconsistent config).
+    """
+    path = _resolve(path_or_name)
+    try:
+        raw = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises many types for corrupt / foreign files
+        raise ValueError(f"{path}: not a readable pandas-nb checkpoint ({type(err).__name__}: {err})") from err
+    if not isinstance(raw, dict) or raw.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not a pandas-nb checkpoint (no format={CHECKPOINT_FORMAT!r} entry)")
+    if raw.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path}: checkpoint version {raw.get('version')!r}, this code reads version {CHECKPOINT_VERSION}")
+    missing = [k for k in ("model_config", "train_config", "data", "metrics", "curves", "state_dict", "step") if k not in raw]
+    if missing:
+        raise ValueError(f"{path}: checkpoint lacks {missing}")
+    out = dict(raw)
+    try:
+        out["model_config"] = PaNDaSConfig.from_dict(json.loads(raw["model_config"]))
+        out["train_config"] = TrainConfig.from_dict(json.loads(raw["train_config"]))
+        for k in ("data", "metrics", "curves"):
+            out[k] = json.loads(raw[k])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: checkpoint settings do not match this version of pandas_nb: {err}") from err
+    out["path"] = path
+    return out
+
+
+def _model_from(ck: dict) -> PaNDaS:
+    model = PaNDaS(ck["model_config"])
+    try:
+        model.load_state_dict(ck["state_dict"], strict=True)
+    except RuntimeError as err:
+        raise ValueError(f"{ck['path']}: weights do not match the stored model config: {err}") from err
+    return model
+
+
+def load_checkpoint(path_or_name, map_location="cpu", expected_fingerprint: str | None = None) -> PaNDaS:
+    """A :class:`PaNDaS` in eval mode from a checkpoint path or a shipped name (``"hand"``, ...).
+
+    The model gets a ``checkpoint_info`` attribute: ``{"path", "data", "metrics", "step",
+    "train_config"}``. With ``expected_fingerprint`` a checkpoint trained on other data raises
+    ``ValueError``.
+    """
+    ck = read_checkpoint(path_or_name, map_location)
+    fp = ck["data"].get("fingerprint")
+    if expected_fingerprint is not None and fp != expected_fingerprint:
+        raise ValueError(f"{ck['path']}: trained on data with fingerprint {fp}, expected {expected_fingerprint}")
+    model = _model_from(ck).eval()
+    model.checkpoint_info = {"path": str(ck["path"]), "data": ck["data"], "metrics": ck["metrics"],
+                             "step": ck["step"], "train_config": ck["train_config"].to_dict()}
+    return model
+
+
+# -------------------------------------------------------------------------------- training
+
+
+def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config: TrainConfig | None = None,
+          resume=None, progress: bool = True, cache_dir=None) -> TrainResult:
+    """Train PaNDaS on a dataset (folder or :class:`pandas_nb.dataset.Dataset`).
+
+    Args:
+        data: the dataset; its ``source_index`` pose is the source, targets come from ``train``,
+            validation from ``val``, the final held-out metric from ``test``.
+        out: checkpoint path, written at every validation and at the end (rank 0); ``None``: no file.
+        model_config: architecture (default ``PaNDaSConfig.preset("cpu-fast")``).
+        train_config: optimisation (default :class:`TrainConfig`).
+        resume: a checkpoint to continue from (same data and model config, else ``ValueError``);
+            training continues up to ``train_config.steps``.
+        progress: tqdm bars (rank 0 only).
+        cache_dir: operator cache folder (see :func:`pandas_nb.operators.diffusion_operators`).
+
+    Returns:
+        :class:`TrainResult`. Raises ``FloatingPointError`` naming the step if the loss is not finite.
+    """
+    from tqdm.auto import tqdm
+
+    ds = _as_dataset(data)
+    tc = train_config or TrainConfig()
+    rank, world = _dist()
+    device = torch.device(tc.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("train: device 'cuda' requested but torch sees no CUDA device")
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", rank)) % torch.cuda.device_count())
+    train_idx, val_idx, test_idx = (_split(ds, s) for s in ("train", "val", "test"))
+    if len(train_idx) == 0:
+        raise ValueError("train: the dataset has an empty 'train' split")
+
+    start, curves, opt_state = 0, {"step": [], "loss": [], "mse": [], "normal": [], "lr": [], "val_step": [], "val_rms_over_diag": []}, None
+    if resume is not None:
+        ck = read_checkpoint(resume)
+        fp = ck["data"].get("fingerprint")
+        if fp != ds.fingerprint:
+            raise ValueError(f"resume: {ck['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
+        if model_config is not None and model_config != ck["model_config"]:
+            raise ValueError(f"resume: model config differs from the checkpoint's ({ck['model_config']})")
+        cfg = ck["model_config"]
+        torch.manual_seed(tc.seed)
+        model = _model_from(ck)
+        start, curves, opt_state = int(ck["step"]), ck["curves"], ck.get("optimizer") or None
+    else:
+        cfg = model_config or PaNDaSConfig.preset("cpu-fast")
+        if tc.normalize_scale:
+            cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.V[ds.source_index])))
+        torch.manual_seed(tc.seed)
+        model = PaNDaS(cfg)
+    model.to(device).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    if opt_state:
+        opt.load_state_dict(opt_state)
+
+    # operators: rank 0 computes (and fills the disk cache) before the others read it
+    if world > 1 and rank != 0:
+        dist.barrier()
+    bank = _Bank(model, ds, train_idx, progress and rank == 0, cache_dir)
+    if world > 1 and rank == 0:
+        dist.barrier()
+
+    loss_module: nn.Module = _ReconstructionLoss(model)
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        loss_module = DDP(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
+
+    data_info = {"fingerprint": ds.fingerprint, "path": str(getattr(ds, "path", "")), "family": getattr(ds, "family", None),
+                 "n_shapes": int(len(ds.V)), "source_index": int(ds.source_index),
+                 "n_train": int(len(train_idx)), "n_val": int(len(val_idx)), "n_test": int(len(test_idx))}
+    metrics: dict = {}
+    t0 = time.perf_counter()
+    val_rms = float("nan")
+
+    def validate(step):
+        nonlocal val_rms
+        if rank == 0 and len(val_idx):
+            m = evaluate_reconstruction(model, ds, val_idx[: tc.max_val_shapes], tc.batch_size, cache_dir=cache_dir)
+            val_rms = m["rms_over_diag_mean"]
+            curves["val_step"].append(step)
+            curves["val_rms_over_diag"].append(val_rms)
+            metrics["val"] = m
+        if rank == 0 and out is not None:
+            metrics["train_seconds"] = metrics.get("train_seconds_before", 0.0) + time.perf_counter() - t0
+            save_checkpoint(out, model, tc, data_info, metrics, curves, opt, step)
+
+    if resume is not None:
+        metrics.update(ck["metrics"])
+        metrics["train_seconds_before"] = metrics.get("train_seconds", 0.0)
+    bar = tqdm(range(start, tc.steps), desc="train", disable=not (progress and rank == 0), initial=start, total=tc.steps)
+    for step in bar:
+        lr = tc.lr_at(step)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        g = _step_generator(tc.seed, rank, step)
+        if tc.batch_size <= len(train_idx):
+            pick = train_idx[torch.randperm(len(train_idx), generator=g)[: tc.batch_size].numpy()]
+        else:
+            pick = train_idx[torch.randint(len(train_idx), (tc.batch_size,), generator=g).numpy()]
+        ctxs, targets, centroids, normals = bank.batch(pick)
+        loss, parts = loss_module(bank.source, ctxs, targets, centroids, normals)
+        logged = torch.stack([loss.detach().to(torch.float64), parts["mse"].to(torch.float64),
+                              parts["normal"].to(torch.float64)])
+        if world > 1:
+            dist.all_reduce(logged)
+            logged /= world
+        if not bool(torch.isfinite(logged).all()):
+            raise FloatingPointError(
+                f"training stopped: the loss is not finite (NaN or inf) at step {step} "
+                f"(lr {lr:.3g}); lower the learning rate or check the data")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if tc.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        opt.step()
+        lv, mv, nv = (float(x) for x in logged)
+        curves["step"].append(step)
+        curves["loss"].append(lv)
+        curves["mse"].append(mv)
+        curves["normal"].append(nv)
+        curves["lr"].append(lr)
+        if rank == 0:
+            bar.set_postfix(loss=f"{lv:.3g}", val=f"{val_rms:.4f}")
+        if (step + 1) % tc.val_every == 0 and step + 1 < tc.steps:
+            validate(step + 1)
+    bar.close()
+    metrics["steps"] = tc.steps
+    metrics["world_size"] = world
+    metrics["train_seconds"] = metrics.pop("train_seconds_before", 0.0) + time.perf_counter() - t0
+    if rank == 0 and len(test_idx):
+        metrics["test"] = evaluate_reconstruction(model, ds, test_idx, tc.batch_size, cache_dir=cache_dir)
+    if rank == 0 and len(val_idx):
+        metrics["val"] = evaluate_reconstruction(model, ds, val_idx[: tc.max_val_shapes], tc.batch_size, cache_dir=cache_dir)
+        if not curves["val_step"] or curves["val_step"][-1] != tc.steps:
+            curves["val_step"].append(tc.steps)
+            curves["val_rms_over_diag"].append(metrics["val"]["rms_over_diag_mean"])
+    saved = None
+    if rank == 0 and out is not None:
+        saved = save_checkpoint(out, model, tc, data_info, metrics, curves, opt, tc.steps)
+    model.eval()
+    return TrainResult(model, metrics, curves, saved)
+
+
+# ------------------------------------------------------------------------------------- CLI
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m pandas_nb train",
+        description="Train PaNDaS on a dataset folder and write a checkpoint. Runs unchanged under "
+                    "`torchrun --nproc_per_node N` (DistributedDataParallel, gloo on CPU, nccl on CUDA).")
+    p.add_argument("--data", required=True, help="dataset folder (dataset.json + shapes.npz, or meshes)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 2000; 20 with PANDAS_NB_FAST=1)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="architecture (default cpu-fast; tiny with PANDAS_NB_FAST=1)")
+    p.add_argument("--aggregator", choices=("spectral", "mean", "max"), default=None, help="global code aggregator")
+    p.add_argument("--lambda-n", type=float, default=None, help="weight of the normal term")
+    p.add_argument("--batch-size", type=int, default=None, help="targets per step and process (default 8)")
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 2e-3)")
+    p.add_argument("--val-every", type=int, default=None, help="validation/checkpoint period in steps")
+    p.add_argument("--resume", default=None, help="continue from this checkpoint (same data and model)")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads for this process (0: torch's default)")
+    p.add_argument("--cache-dir", default=None, help="operator cache folder (default: pandas_nb's cache)")
+    p.add_argument("--metrics-json", default=None, help="also write the final metrics to this JSON file")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def cli_main(argv: list[str]) -> int:
+    """The ``train`` subcommand: parse ``argv`` (without the subcommand name), train, report."""
+    args = _parser().parse_args(argv)
+    fast = os.environ.get("PANDAS_NB_FAST", "") not in ("", "0")
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    preset = args.preset or ("tiny" if fast else "cpu-fast")
+    overrides = {}
+    if args.aggregator:
+        overrides["aggregator"] = args.aggregator
+    if args.lambda_n is not None:
+        overrides["lambda_n"] = args.lambda_n
+    cfg = PaNDaSConfig.preset(preset, **overrides)
+    tdict = {"device": args.device, "seed": args.seed}
+    tdict["steps"] = args.steps if args.steps is not None else (20 if fast else TrainConfig.steps)
+    for name in ("batch_size", "lr", "val_every"):
+        if getattr(args, name) is not None:
+            tdict[name] = getattr(args, name)
+    tc = TrainConfig(**tdict)
+
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    started_group = False
+    if world > 1 and not dist.is_initialized():
+        backend = "nccl" if args.device == "cuda" else "gloo"
+        if args.device == "cuda":
+            torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
+        dist.init_process_group(backend=backend)
+        started_group = True
+    try:
+        result = train(args.data, args.out, None if args.resume else cfg, tc, resume=args.resume,
+                       progress=not args.quiet, cache_dir=args.cache_dir)
+    except FloatingPointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if started_group:
+            dist.destroy_process_group()
+    rank = _dist()[0] if not started_group else int(os.environ.get("RANK", "0"))
+    if rank == 0:
+        m = result.metrics
+        line = f"trained {tc.steps} steps in {m['train_seconds']:.1f} s"
+        if "test" in m and m["test"]["n"]:
+            line += f"; test RMS/diag mean {m['test']['rms_over_diag_mean']:.4%} (n={m['test']['n']})"
+        print(line + f"; checkpoint {args.out}")
+        if args.metrics_json:
+            Path(args.metrics_json).write_text(json.dumps(m, indent=2))
+    return 0
+
+
+if __name__ == "__main__":  # python -m pandas_nb.train ... (torchrun -m pandas_nb.train ...)
+    raise SystemExit(cli_main(sys.argv[1:]))
