@@ -1,0 +1,241 @@
+import time
+
+import igl
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from pandas_nb import operators as ops
+from pandas_nb.operators import (
+    compute_eigenbasis,
+    cotan_laplacian,
+    diffusion_operators,
+    eigenbasis,
+    face_frames,
+    gradient_operator,
+    icosphere,
+    mass_matrix,
+    vertex_gradient_operator,
+    vertex_to_face,
+)
+
+from _geometry_fixtures import blob, cylinder, ellipsoid, grid, tetrahedron, two_components
+
+MESHES = {
+    "tetrahedron": tetrahedron,
+    "icosphere": lambda: icosphere(2),
+    "grid": lambda: grid(jitter=0.3),
+    "cylinder": cylinder,
+    "two_components": two_components,
+}
+
+
+def naive_cotan_laplacian(V, F):
+    """Loop over faces; for each corner, half the cotangent of its angle on the opposite edge."""
+    n = len(V)
+    L = np.zeros((n, n))
+    for f in F:
+        for k in range(3):
+            i, j, o = f[(k + 1) % 3], f[(k + 2) % 3], f[k]
+            u, w = V[i] - V[o], V[j] - V[o]
+            cot = np.dot(u, w) / np.linalg.norm(np.cross(u, w))
+            L[i, j] -= 0.5 * cot
+            L[j, i] -= 0.5 * cot
+            L[i, i] += 0.5 * cot
+            L[j, j] += 0.5 * cot
+    return L
+
+
+def naive_face_gradient(V, F, f):
+    """grad f on each face = sum_i f_i (n x e_i) / (2A), e_i the edge opposite vertex i (ccw)."""
+    out = np.zeros((len(F), 3))
+    for j, (a, b, c) in enumerate(F):
+        nrm = np.cross(V[b] - V[a], V[c] - V[a])
+        dA = np.linalg.norm(nrm)
+        n = nrm / dA
+        for vi, (p, q) in ((a, (b, c)), (b, (c, a)), (c, (a, b))):
+            out[j] += f[vi] * np.cross(n, V[q] - V[p]) / dA
+    return out
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_cotan_laplacian_matches_naive_reference(name):
+    V, F = MESHES[name]()
+    L = cotan_laplacian(V, F)
+    np.testing.assert_allclose(L.toarray(), naive_cotan_laplacian(V, F), atol=1e-12)
+    # sign convention: positive semi-definite, constants in the kernel
+    w = np.linalg.eigvalsh(L.toarray())
+    assert w.min() > -1e-10
+    assert abs(L @ np.ones(len(V))).max() < 1e-12
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_gradient_matches_naive_reference_and_is_stacked_by_coordinate(name):
+    V, F = MESHES[name]()
+    f = np.random.default_rng(1).normal(size=len(V))
+    G = gradient_operator(V, F)
+    m = len(F)
+    assert G.shape == (3 * m, len(V))
+    g = (G @ f).reshape(3, m).T
+    np.testing.assert_allclose(g, naive_face_gradient(V, F, f), atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["icosphere", "cylinder", "grid"])
+def test_gradient_of_linear_function_is_exact(name):
+    V, F = MESHES[name]()
+    a = np.array([0.3, -1.2, 0.7])
+    G = gradient_operator(V, F)
+    g = (G @ (V @ a)).reshape(3, len(F)).T
+    n = face_frames(V, F)[:, 2]
+    expected = a - (n @ a)[:, None] * n  # the tangential part of a
+    np.testing.assert_allclose(g, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_poisson_matrix_is_the_laplacian(name):
+    V, F = MESHES[name]()
+    G = gradient_operator(V, F)
+    A = sp.diags(np.tile(ops.face_areas(V, F), 3))
+    np.testing.assert_allclose((G.T @ A @ G).toarray(), cotan_laplacian(V, F).toarray(), atol=1e-10)
+
+
+def test_mass_matrices_against_libigl_and_definitions():
+    V, F = icosphere(2)
+    area = ops.face_areas(V, F).sum()
+    for kind, t in (("voronoi", igl.MASSMATRIX_TYPE_VORONOI), ("barycentric", igl.MASSMATRIX_TYPE_BARYCENTRIC)):
+        M = mass_matrix(V, F, kind)
+        np.testing.assert_allclose(M.toarray(), igl.massmatrix(V, F, t).toarray(), atol=1e-15)
+        assert abs(M.diagonal().sum() - area) < 1e-12 * area
+    # barycentric: a third of the incident areas
+    bary = np.zeros(len(V))
+    np.add.at(bary, F.ravel(), np.repeat(ops.face_areas(V, F) / 3, 3))
+    np.testing.assert_allclose(mass_matrix(V, F, "barycentric").diagonal(), bary, rtol=1e-12)
+    # voronoi on an all-acute mesh: (1/8) sum over incident edges |e|^2 (cot a + cot b)
+    L = naive_cotan_laplacian(V, F)
+    D2 = ((V[:, None] - V[None]) ** 2).sum(-1)
+    vor = (-L * D2).sum(1) / 4.0
+    np.testing.assert_allclose(mass_matrix(V, F, "voronoi").diagonal(), vor, rtol=1e-10)
+    with pytest.raises(ValueError, match="kind must be one of"):
+        mass_matrix(V, F, "lumped")
+
+
+def test_vertex_gradient_exact_for_linear_functions_on_a_plane():
+    V, F = grid(jitter=0.3)
+    frames = ops.vertex_frames(V, F)
+    gx, gy = vertex_gradient_operator(V, F, frames)
+    a = np.array([0.4, -0.9, 0.0])
+    f = V @ a
+    np.testing.assert_allclose(gx @ f, frames[:, 0] @ a, atol=1e-12)
+    np.testing.assert_allclose(gy @ f, frames[:, 1] @ a, atol=1e-12)
+    np.testing.assert_allclose(np.abs(frames[:, 2, 2]), 1.0)
+
+
+def test_frames_are_orthonormal():
+    V, F = ellipsoid(2)
+    for Fr in (ops.vertex_frames(V, F), face_frames(V, F)):
+        np.testing.assert_allclose(np.einsum("nij,nkj->nik", Fr, Fr), np.broadcast_to(np.eye(3), Fr.shape), atol=1e-12)
+
+
+def test_vertex_to_face_is_the_mean():
+    V, F = tetrahedron()
+    np.testing.assert_allclose(vertex_to_face(F, V), V[F].mean(1))
+
+
+def test_sphere_spectrum_is_l_times_l_plus_one_over_r_squared():
+    r = 2.0
+    V, F = icosphere(5, radius=r)  # 10242 vertices
+    eb = eigenbasis(V, F, 25, cache_dir=False)
+    ref = np.concatenate([[l * (l + 1) / r**2] * (2 * l + 1) for l in range(5)])
+    assert abs(eb.evals[0]) < 1e-8
+    rel = np.abs(eb.evals[1:] - ref[1:]) / ref[1:]
+    assert rel.max() < 0.01, rel.max()
+
+
+@pytest.mark.parametrize("name", ["icosphere", "cylinder", "two_components"])
+def test_eigenbasis_is_an_m_orthonormal_generalised_eigenbasis(name):
+    V, F = MESHES[name]()
+    k = 12
+    eb = compute_eigenbasis(V, F, k)
+    L = cotan_laplacian(V, F)
+    M = mass_matrix(V, F)
+    np.testing.assert_allclose(eb.evecs.T @ M @ eb.evecs, np.eye(k), atol=1e-9)
+    res = L @ eb.evecs - (M @ eb.evecs) * eb.evals
+    assert np.abs(res).max() < 1e-7 * max(1.0, eb.evals.max())
+    assert np.all(np.diff(eb.evals) >= -1e-10)
+    n_zero = int((np.abs(eb.evals) < 1e-8).sum())
+    assert n_zero == ops.n_components(V, F)
+
+
+def test_shift_invert_path_matches_dense_solve():
+    V, F = ellipsoid(4)  # 2562 vertices: shift-invert path
+    eb = compute_eigenbasis(V, F, 10)
+    import scipy.linalg
+
+    w = scipy.linalg.eigh(cotan_laplacian(V, F).toarray(), mass_matrix(V, F).toarray(), eigvals_only=True,
+                          subset_by_index=[0, 9])
+    np.testing.assert_allclose(eb.evals, w, rtol=1e-8, atol=1e-10)
+
+
+def test_canonical_sign_survives_flips_and_vertex_reordering():
+    V, F = blob(4)  # no symmetry: distinct eigenvalues, every sign decided by the third moment
+    eb = compute_eigenbasis(V, F, 8)
+    assert np.all(np.diff(eb.evals[1:]) > 1e-3 * eb.evals[1:-1])
+    perm = np.random.default_rng(3).permutation(len(V))
+    inv = np.argsort(perm)
+    eb2 = compute_eigenbasis(V[perm], inv[F], 8)
+    mass = mass_matrix(V, F).diagonal()[:, None]
+    m3 = (mass * eb.evecs**3).sum(0)
+    assert np.all(m3 > 1e-3 * (mass * np.abs(eb.evecs) ** 3).sum(0))  # decided, positive third moments
+    np.testing.assert_allclose(eb2.evecs[inv], eb.evecs, atol=1e-6)
+    # an explicit flip is undone by the rule
+    flipped = -eb.evecs.copy()
+    ops._canonical_signs(flipped, mass_matrix(V, F).diagonal())
+    np.testing.assert_allclose(flipped, eb.evecs)
+
+
+def test_eigenbasis_cache_hit_is_equal_fast_and_verified(tmp_path):
+    V, F = blob(5)
+    t0 = time.perf_counter()
+    cold = eigenbasis(V, F, 16, cache_dir=tmp_path)
+    t_cold = time.perf_counter() - t0
+    files = list(tmp_path.glob("eig-*.npz"))
+    assert len(files) == 1
+    t0 = time.perf_counter()
+    warm = eigenbasis(V, F, 16, cache_dir=tmp_path)
+    t_warm = time.perf_counter() - t0
+    np.testing.assert_array_equal(cold.evecs, warm.evecs)
+    assert t_warm < t_cold  # the ratio itself is measured in benchmarks/bench_geometry.py
+    # other parameters or other vertices are other entries
+    eigenbasis(V, F, 8, cache_dir=tmp_path)
+    eigenbasis(V * 1.01, F, 16, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("eig-*.npz"))) == 3
+    # a corrupt entry is recomputed with a warning, not trusted
+    files[0].write_bytes(b"not a zip file")
+    with pytest.warns(UserWarning, match="unreadable operator cache"):
+        again = eigenbasis(V, F, 16, cache_dir=tmp_path)
+    np.testing.assert_allclose(again.evecs, cold.evecs, atol=1e-8)
+    # an entry whose stored key does not match is recomputed
+    z = dict(np.load(files[0]))
+    z["evecs"] = z["evecs"] * 0 + 1
+    z["key"] = np.array("0" * 64)
+    np.savez(files[0], **z)
+    np.testing.assert_allclose(eigenbasis(V, F, 16, cache_dir=tmp_path).evecs, cold.evecs, atol=1e-8)
+
+
+def test_eigenbasis_errors():
+    V, F = tetrahedron()
+    with pytest.raises(ValueError, match="k must be in"):
+        compute_eigenbasis(V, F, 5)
+
+
+def test_diffusion_operators_cached_round_trip(tmp_path):
+    V, F = icosphere(3)
+    a = diffusion_operators(V, F, 10, cache_dir=tmp_path)
+    b = diffusion_operators(V, F, 10, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("dop-*.npz"))) == 1
+    for x, y in zip(a, b):
+        if sp.issparse(x):
+            assert (x != y).nnz == 0
+        else:
+            np.testing.assert_array_equal(x, y)
+    np.testing.assert_allclose(a.mass, mass_matrix(V, F).diagonal())
