@@ -135,10 +135,21 @@ def edges_of(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             manifold surface, more at a non-manifold edge).
     """
     F = np.asarray(F, dtype=np.int64)
-    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    und = np.sort(he, axis=1)
-    E, count = np.unique(und, axis=0, return_counts=True)
+    E, _, count = _undirected_edges(F)
     return E, count
+
+
+def _undirected_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unique sorted edges, the index of each half-edge's edge, and the face count per edge.
+
+    Half-edges are ordered (0,1), (1,2), (2,0) of all faces in turn (``3m`` of them).
+    """
+    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    lo, hi = he.min(1), he.max(1)
+    n = int(F.max()) + 1 if F.size else 1
+    codes, inverse, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    E = np.stack([codes // n, codes % n], axis=1)
+    return E, inverse.ravel(), count
 
 
 def connected_components(F: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
@@ -166,15 +177,11 @@ def boundary_loops(F: np.ndarray) -> list[np.ndarray]:
     """Boundary loops of an edge-manifold mesh as lists of vertex indices (may be empty)."""
     F = np.asarray(F, dtype=np.int64)
     he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    E, count = edges_of(F)
-    bset = {tuple(e) for e in E[count == 1]}
-    if not bset:
+    _, inverse, count = _undirected_edges(F)
+    bhe = he[count[inverse] == 1]
+    if len(bhe) == 0:
         return []
-    nxt: dict[int, int] = {}
-    for a, b in he:
-        key = (a, b) if a < b else (b, a)
-        if key in bset:
-            nxt[int(a)] = int(b)
+    nxt = dict(zip(bhe[:, 0].tolist(), bhe[:, 1].tolist()))
     loops = []
     seen: set[int] = set()
     for start in sorted(nxt):
