@@ -1,5 +1,6 @@
 """Command line and shipped-checkpoint names."""
 
+import importlib
 import subprocess
 import sys
 
@@ -79,3 +80,98 @@ def test_interpolate_input_errors(tmp_path, capsys):
     assert cli.main(base[:2] + ["nosuchname"] + base[3:] + ["--frames", "3"]) == 2
     assert "unknown checkpoint 'nosuchname'; available:" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture()
+def checkpoints(monkeypatch, tmp_path):
+    """A random tiny model saved with :func:`pandas_nb.train.save_checkpoint` as the shipped
+    checkpoint ``hand`` of a temporary checkpoint folder."""
+    from pandas_nb.train import load_checkpoint, save_checkpoint
+    from tests._interp_fixtures import random_model
+
+    # the module, not the function of the same name that pandas_nb exports
+    pretrained_module = importlib.import_module("pandas_nb.pretrained")
+    folder = tmp_path / "ckpts"
+    path = save_checkpoint(folder / "hand.pt", random_model())
+    try:
+        model = load_checkpoint(path)
+    except ValueError as err:
+        if "TorchVersion" not in str(err):
+            raise
+        # save_checkpoint (model branch) stores torch.__version__, a TorchVersion object that
+        # torch.load(weights_only=True) refuses; store it as a string until that is fixed there.
+        import torch
+
+        raw = torch.load(path, weights_only=False)
+        raw["torch_version"] = str(raw["torch_version"])
+        torch.save(raw, path)
+        model = load_checkpoint(path)
+    monkeypatch.setattr(pretrained_module, "CHECKPOINT_DIR", folder)
+    return model, folder
+
+
+def test_interpolate_command_writes_sorted_frames(tmp_path, capsys, checkpoints):
+    import json
+
+    import numpy as np
+
+    from pandas_nb.interpolate import Interpolator
+    from pandas_nb.masks import mask_from_vertices
+    from pandas_nb.mesh import load_mesh, save_mesh
+    from tests._interp_fixtures import deform, sphere
+
+    model, folder = checkpoints
+    V, F = sphere(2)
+    save_mesh(tmp_path / "S.obj", V, F)
+    save_mesh(tmp_path / "T.obj", deform(V, 0), F)
+    mask = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 2] > 0))
+    np.save(tmp_path / "mask.npy", mask)
+    out = tmp_path / "frames"
+    argv = ["interpolate", "--ckpt", "hand", "--source", str(tmp_path / "S.obj"), "--target",
+            str(tmp_path / "T.obj"), "--mask", str(tmp_path / "mask.npy"), "--frames", "5", "--out", str(out)]
+    assert cli.main(argv) == 0
+    assert "hand.pt" in json.loads((out / "frames.json").read_text())["ckpt"]
+    files = sorted(out.glob("*.obj"))
+    assert [f.name for f in files] == [f"frame_00{i}.obj" for i in range(5)]
+    meta = json.loads((out / "frames.json").read_text())
+    assert meta["t"] == [0.0, 0.25, 0.5, 0.75, 1.0] and meta["files"] == [f.name for f in files]
+    assert meta["target_connectivity"] == "same as source"
+    first, F0 = load_mesh(files[0])
+    np.testing.assert_array_equal(F0, F)
+    np.testing.assert_allclose(first, V, rtol=0, atol=1e-8)  # .obj keeps 9 significant digits
+    V_file, _ = load_mesh(tmp_path / "S.obj")
+    interp = Interpolator(model, (V_file, F), (load_mesh(tmp_path / "T.obj")[0], F), mask=mask)
+    for f, t in zip(files, meta["t"]):
+        np.testing.assert_allclose(load_mesh(f)[0], interp.frame(t), rtol=0, atol=1e-8)
+    assert np.abs(load_mesh(files[-1])[0] - V).max() > 1e-3
+
+    # a mask of the wrong length: exit status 2 and a message naming the problem
+    np.save(tmp_path / "bad.npy", np.ones(len(F) + 1))
+    bad = argv[:]
+    bad[bad.index(str(tmp_path / "mask.npy"))] = str(tmp_path / "bad.npy")
+    assert cli.main(bad) == 2
+    err = capsys.readouterr().err
+    assert f"has {len(F) + 1} values; the source mesh has {len(F)} faces and {len(V)} vertices" in err
+
+
+def test_interpolate_command_with_a_scan_target(tmp_path, checkpoints):
+    import json
+
+    import numpy as np
+
+    from pandas_nb.mesh import load_mesh, save_mesh
+    from tests._interp_fixtures import deform, sphere
+
+    V, F = sphere(2)
+    Vs, Fs = sphere(3)
+    save_mesh(tmp_path / "S.ply", V, F)
+    save_mesh(tmp_path / "scan.obj", deform(Vs, 1), Fs)
+    out = tmp_path / "o"
+    argv = ["interpolate", "--ckpt", str(checkpoints[1] / "hand.pt"), "--source", str(tmp_path / "S.ply"), "--target",
+            str(tmp_path / "scan.obj"), "--frames", "3", "--out", str(out), "--format", "off"]
+    assert cli.main(argv) == 0
+    files = sorted(out.glob("*.off"))
+    assert len(files) == 3
+    assert json.loads((out / "frames.json").read_text())["target_connectivity"].startswith("different")
+    X, F1 = load_mesh(files[1])
+    assert X.shape == V.shape and np.array_equal(F1, F)

@@ -1,0 +1,508 @@
+r"""Inference with a trained PaNDaS: reconstruction, (masked) interpolation, pose mixing, code statistics.
+
+Notation (DESIGN.md, step 6). For a source S with ``n`` vertices and ``m`` faces, a target T and
+a per-face mask :math:`M \in [0, 1]^m` (:mod:`pandas_nb.masks`):
+
+.. math::
+
+    u = g(S) \in \mathbb{R}^{m \times l}, \qquad z = z(T) - z(S) \in \mathbb{R}^r, \qquad
+    \gamma(t) = \mathrm{decode}_S(u,\; t\, M z), \quad t \in [0, 1],
+
+where face ``j`` receives the code :math:`t M_j z`, so ``gamma(0) = S``, and ``gamma(1)`` with
+the full mask is the reconstruction of T. Faces with :math:`M_j = 0` keep the identity Jacobian
+(binary masks, the paper); a face with :math:`0 < M_j < 1` gets exactly the Jacobian the whole
+shape gets at time :math:`t M_j` (soft masks: the paper's stated future work).
+
+**Precompute, then solve.** ``u``, ``z`` and the generator's reference output ``h(u, 0)`` do
+not depend on ``t`` or on the mask: an :class:`Interpolator` computes them once (and the source's
+Poisson factorisation is built once, inside the source's
+:class:`~pandas_nb.nn.model.MeshContext`), so one frame costs one generator pass and one Poisson
+solve, which is what a slider calls. Since the generator is ``J_j = I + h(u_j, z_j) - h(u_j, 0)``
+face by face, with ``J_j = I`` exactly where the code is zero, a frame runs ``h`` only on the faces
+whose code is non-zero (the masked region) and solves with the factorisation in float64 (numpy, no
+autograd). ``fast=False`` decodes with ``model.decode`` / ``model.decode_batch`` instead (the
+reference; both agree to float32 round-off, see the tests).
+
+**Pose mixing** with targets :math:`T_1..T_k` and masks :math:`M_1..M_k`:
+:math:`z^{new}_j = \sum_i M_{i,j} z_i` (optionally divided by ``k``, the paper's normalisation).
+
+**Scans.** A target may have any connectivity: its code is computed by the encoder on its own
+mesh (``model.prepare(V_scan, F_scan)``); only the source's connectivity is used for the output.
+
+**Translation.** Every frame keeps the vertex mean of each connected component of the source
+(the convention of :mod:`pandas_nb.poisson`).
+
+Arrays: inputs may be numpy or torch; outputs are numpy ``float64`` (vertex positions ``(n, 3)``
+or ``(K, n, 3)``, Jacobians ``(m, 3, 3)``), codes numpy ``float64`` ``(r,)`` / ``(N, r)``.
+Everything runs under ``torch.no_grad()``.
+
+>>> import numpy as np
+>>> from pandas_nb.nn.model import PaNDaS, PaNDaSConfig
+>>> from pandas_nb.operators import icosphere
+>>> model = PaNDaS(PaNDaSConfig.preset("tiny")).eval()
+>>> V, F = icosphere(2)
+>>> ip = Interpolator(model, (V, F), (V * [1.2, 1.0, 0.8], F))
+>>> frames = ip.frames(np.linspace(0, 1, 5))
+>>> frames.shape, bool(np.abs(frames[0] - V).max() < 1e-9)
+((5, 162, 3), True)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .masks import validate_mask, validate_masks
+
+__all__ = [
+    "as_context",
+    "reconstruct",
+    "Interpolator",
+    "interpolate",
+    "encode",
+    "mix_codes",
+    "mix_poses",
+    "CodeStats",
+]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _is_context(obj) -> bool:
+    return hasattr(obj, "F") and hasattr(obj, "V") and hasattr(obj, "key")
+
+
+def as_context(model, mesh):
+    """A mesh as the model's ``MeshContext``.
+
+    Args:
+        model: a PaNDaS model.
+        mesh: a ``MeshContext`` (returned as is) or a pair ``(V (n, 3), F (m, 3))``.
+
+    Returns:
+        ``model.prepare(V, F)`` (cached by the model).
+    """
+    if _is_context(mesh):
+        return mesh
+    if isinstance(mesh, (tuple, list)) and len(mesh) == 2:
+        V, F = mesh
+        return model.prepare(np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64))
+    raise ValueError(
+        f"expected a MeshContext (from model.prepare) or a pair (V, F), got {type(mesh).__name__}"
+    )
+
+
+def _model_tensor_kind(model) -> tuple[torch.dtype, torch.device]:
+    p = next(model.parameters())
+    return p.dtype, p.device
+
+
+def _to_numpy(x) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
+def _check_ts(ts, allow_extrapolation: bool) -> np.ndarray:
+    ts = np.asarray(ts, dtype=np.float64)
+    if ts.ndim == 0:
+        ts = ts[None]
+    if ts.ndim != 1 or ts.size == 0:
+        raise ValueError(f"ts must be a non-empty 1-D sequence of times, got shape {ts.shape}")
+    if not np.all(np.isfinite(ts)):
+        raise ValueError("ts holds NaN or infinite times")
+    if not allow_extrapolation and (ts.min() < 0 or ts.max() > 1):
+        raise ValueError(
+            f"interpolation times must lie in [0, 1], got range [{ts.min():.4g}, {ts.max():.4g}] "
+            "(pass allow_extrapolation=True to go beyond the source and the target)"
+        )
+    return ts
+
+
+# --------------------------------------------------------------------------- reconstruction
+
+
+def reconstruct(model, ctx_S, ctx_T) -> np.ndarray:
+    """The source deformed by the full code of the target: ``model.forward(ctx_S, ctx_T)``.
+
+    Args:
+        model: PaNDaS model.
+        ctx_S: source ``MeshContext`` or ``(V, F)``.
+        ctx_T: target ``MeshContext`` or ``(V, F)`` (any connectivity).
+
+    Returns:
+        ``(n, 3) float64`` vertices on the source's connectivity.
+    """
+    ctx_S, ctx_T = as_context(model, ctx_S), as_context(model, ctx_T)
+    with torch.no_grad():
+        return _to_numpy(model.forward(ctx_S, ctx_T))
+
+
+# --------------------------------------------------------------------------- interpolation
+
+
+class Interpolator:
+    """Precomputed interpolation from a source towards a target (or any code).
+
+    ``u = g(S)`` and the code are computed once at construction; :meth:`frame` then costs one
+    generator pass and one Poisson solve with the source's cached factorisation.
+
+    Args:
+        model: PaNDaS model (put it in ``eval()`` mode).
+        source: source ``MeshContext`` or ``(V, F)``.
+        target: target ``MeshContext`` or ``(V, F)``, any connectivity (scans are encoded on their
+            own mesh). Give either ``target`` or ``code``.
+        code: a code instead of a target: ``(r,)`` (e.g. from :class:`CodeStats`) or ``(m, r)`` per
+            face (e.g. from :func:`mix_codes`).
+        mask: default ``(m,)`` per-face mask in ``[0, 1]`` (``None``: all ones).
+        allow_extrapolation: accept times outside ``[0, 1]``.
+        fast: cache ``h(u, 0)``, run the generator only on faces with a non-zero code and solve
+            in numpy (see the module docstring); ``False`` calls ``model.decode_batch`` (also
+            used for a model whose generator has no ``raw(u, z)`` method).
+
+    Attributes:
+        ctx_S: the source's context; ctx_T: the target's (``None`` when built from a code);
+        u: ``(m, l)`` tensor; z: ``(r,)`` or ``(m, r)`` tensor code; mask: ``(m,) float64``
+        default mask or ``None``.
+    """
+
+    def __init__(self, model, source, target=None, *, code=None, mask=None, allow_extrapolation: bool = False,
+                 fast: bool = True):
+        if (target is None) == (code is None):
+            raise ValueError("Interpolator: give exactly one of target and code")
+        self.model = model
+        self.ctx_S = as_context(model, source)
+        self.allow_extrapolation = bool(allow_extrapolation)
+        dtype, device = _model_tensor_kind(model)
+        m = self.ctx_S.n_faces
+        r = model.config.code_dim
+        with torch.no_grad():
+            self.u = model.local_features(self.ctx_S)
+            if target is not None:
+                self.ctx_T = as_context(model, target)
+                z = model.code(self.ctx_S, self.ctx_T)
+            else:
+                self.ctx_T = None
+                z = torch.as_tensor(np.asarray(_to_numpy(code)), dtype=dtype, device=device)
+        if not (z.shape == (r,) or z.shape == (m, r)):
+            raise ValueError(f"Interpolator: code must have shape ({r},) or ({m}, {r}), got {tuple(z.shape)}")
+        if not torch.isfinite(z).all():
+            raise ValueError("Interpolator: the code holds NaN or infinite values")
+        self.z = z.to(dtype=dtype, device=device)
+        self.mask = mask
+        self.fast = bool(fast) and hasattr(model, "h") and hasattr(model.h, "raw")
+        if self.fast:
+            with torch.no_grad():
+                zero = torch.zeros(m, r, dtype=dtype, device=device)
+                self._h0 = model.h.raw(self.u, zero)  # (m, 9): h(u_j, 0), subtracted in every frame
+            self._eye = torch.eye(3, dtype=dtype, device=device).reshape(9)
+
+    @property
+    def mask(self) -> np.ndarray | None:
+        """Default ``(m,) float64`` mask of :meth:`frame` and :meth:`frames` (``None``: all ones);
+        assigning validates it."""
+        return self._mask
+
+    @mask.setter
+    def mask(self, mask) -> None:
+        self._mask = None if mask is None else validate_mask(mask, self.n_faces)
+        self._mask_t = None if mask is None else torch.as_tensor(self._mask, dtype=self.z.dtype, device=self.z.device)
+
+    @property
+    def n_vertices(self) -> int:
+        return self.ctx_S.n_vertices
+
+    @property
+    def n_faces(self) -> int:
+        return self.ctx_S.n_faces
+
+    def _mask_tensor(self, mask):
+        if mask is None:
+            return self._mask_t
+        return torch.as_tensor(validate_mask(mask, self.n_faces), dtype=self.z.dtype, device=self.z.device)
+
+    def code_at(self, t: float, mask=None) -> torch.Tensor:
+        """The code fed to the generator at time ``t``: ``t * z`` ``(r,)``, or ``t * M[:, None] * z``
+        ``(m, r)`` with a mask (``mask=None`` uses the default mask)."""
+        t = float(_check_ts(t, self.allow_extrapolation)[0])
+        M = self._mask_tensor(mask)
+        z = self.z * t
+        if M is None:
+            return z
+        return M[:, None] * (z if z.dim() == 2 else z[None, :])
+
+    def _decode(self, Z: torch.Tensor):
+        """Vertices and Jacobians for codes ``Z`` (B, r) or (B, m, r): numpy (B, n, 3), (B, m, 3, 3)."""
+        m = self.n_faces
+        if not self.fast:
+            X, J = self.model.decode_batch(self.ctx_S, Z, u=self.u)
+            return _to_numpy(X), _to_numpy(J)
+        B = Z.shape[0]
+        if Z.dim() == 2:
+            Z = Z[:, None, :].expand(B, m, Z.shape[-1])
+        active = torch.nonzero((Z != 0).any(dim=-1).any(dim=0)).reshape(-1)  # faces with a code
+        J = np.broadcast_to(np.eye(3), (B, m, 3, 3)).copy()
+        if active.numel():
+            A = self.model.h.raw(self.u[active], Z[:, active]) - self._h0[active]  # (B, a, 9)
+            A = torch.where((Z[:, active] == 0).all(dim=-1, keepdim=True), torch.zeros_like(A), A)
+            J[:, active.cpu().numpy()] = _to_numpy((self._eye + A).reshape(B, -1, 3, 3))
+        if not np.all(np.isfinite(J)):
+            raise ValueError("the generator returned NaN/inf Jacobians (a code far outside the training range?)")
+        return self.ctx_S.solver.solve(J), J
+
+    def frame(self, t: float, mask=None, return_jacobians: bool = False):
+        """One frame ``gamma(t)``.
+
+        Args:
+            t: time, in ``[0, 1]`` unless ``allow_extrapolation``.
+            mask: ``(m,)`` per-face mask for this frame; ``None`` uses the default one.
+            return_jacobians: also return the generator's Jacobians.
+
+        Returns:
+            ``X (n, 3) float64`` and, if asked, ``J (m, 3, 3) float64``.
+        """
+        with torch.no_grad():
+            X, J = self._decode(self.code_at(t, mask)[None])
+        return (X[0], J[0]) if return_jacobians else X[0]
+
+    def frames(self, ts, mask=None, batch_size: int = 8, progress: bool = False) -> np.ndarray:
+        """Frames for several times, decoded in batches (one multi-RHS solve per batch).
+
+        Args:
+            ts: ``(K,)`` times.
+            mask: ``(m,)`` mask (``None``: the default one).
+            batch_size: frames per generator pass and solve.
+            progress: show a tqdm bar.
+
+        Returns:
+            ``(K, n, 3) float64``.
+        """
+        ts = _check_ts(ts, self.allow_extrapolation)
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        M = self._mask_tensor(mask)
+        out = np.empty((len(ts), self.n_vertices, 3))
+        starts = range(0, len(ts), batch_size)
+        if progress:
+            from tqdm.auto import tqdm
+
+            starts = tqdm(starts, desc="frames", unit="batch")
+        with torch.no_grad():
+            for s in starts:
+                tb = torch.as_tensor(ts[s:s + batch_size], dtype=self.z.dtype, device=self.z.device)
+                z = self.z if self.z.dim() == 2 else self.z[None, :]
+                Z = tb[:, None, None] * z[None]  # (B, 1 or m, r)
+                if M is not None:
+                    Z = Z * M[None, :, None]
+                elif self.z.dim() == 1:
+                    Z = Z[:, 0, :]  # (B, r): one code per frame
+                out[s:s + len(tb)] = self._decode(Z)[0]
+        return out
+
+    def decode(self, code, mask=None) -> np.ndarray:
+        """Decode another code with this source's precomputed ``u``.
+
+        Args:
+            code: ``(r,)`` or ``(m, r)``.
+            mask: optional ``(m,)`` mask multiplying the code.
+
+        Returns:
+            ``(n, 3) float64``.
+        """
+        r = self.model.config.code_dim
+        z = torch.as_tensor(_to_numpy(code), dtype=self.z.dtype, device=self.z.device)
+        if not (z.shape == (r,) or z.shape == (self.n_faces, r)):
+            raise ValueError(f"code must have shape ({r},) or ({self.n_faces}, {r}), got {tuple(z.shape)}")
+        if mask is not None:
+            M = torch.as_tensor(validate_mask(mask, self.n_faces), dtype=z.dtype, device=z.device)
+            z = M[:, None] * (z if z.dim() == 2 else z[None])
+        with torch.no_grad():
+            return self._decode(z[None])[0][0]
+
+
+def interpolate(model, ctx_S, ctx_T, ts, mask=None, batch_size: int = 8, progress: bool = False) -> np.ndarray:
+    """``gamma(t) = decode(u, t * M * z)`` for each ``t`` in ``ts``.
+
+    Args:
+        model: PaNDaS model.
+        ctx_S: source ``MeshContext`` or ``(V, F)``.
+        ctx_T: target ``MeshContext`` or ``(V, F)`` (any connectivity).
+        ts: ``(K,)`` times in ``[0, 1]``.
+        mask: ``(m,)`` per-face mask in ``[0, 1]`` (binary, or soft); ``None`` for the whole shape.
+
+    Returns:
+        ``(K, n, 3) float64`` frames on the source's connectivity.
+    """
+    return Interpolator(model, ctx_S, ctx_T, mask=mask).frames(ts, batch_size=batch_size, progress=progress)
+
+
+# --------------------------------------------------------------------------- codes
+
+
+def encode(model, ctx_S, targets, progress: bool = False) -> np.ndarray:
+    """Codes ``z_i = z(T_i) - z(S)`` of several targets.
+
+    Args:
+        model: PaNDaS model.
+        ctx_S: source ``MeshContext`` or ``(V, F)``.
+        targets: sequence of ``MeshContext`` or ``(V, F)`` (any connectivity), or an
+            ``(N, n, 3)`` array of poses on the source's faces.
+        progress: show a tqdm bar.
+
+    Returns:
+        ``(N, r) float64``.
+    """
+    ctx_S = as_context(model, ctx_S)
+    if isinstance(targets, np.ndarray):
+        if targets.ndim != 3 or targets.shape[1:] != (ctx_S.n_vertices, 3):
+            raise ValueError(
+                f"a pose array must have shape (N, {ctx_S.n_vertices}, 3), got {targets.shape}"
+            )
+        targets = [(X, ctx_S.F) for X in targets]
+    targets = list(targets)
+    if not targets:
+        raise ValueError("targets is empty")
+    if progress:
+        from tqdm.auto import tqdm
+
+        targets = tqdm(targets, desc="encode", unit="shape")
+    with torch.no_grad():
+        zS = model.shape_code(ctx_S)
+        codes = [model.shape_code(as_context(model, T)) - zS for T in targets]
+    return _to_numpy(torch.stack(codes))
+
+
+def mix_codes(codes, masks, normalize: bool = False) -> np.ndarray:
+    """Per-face mixed code ``z_new[j] = sum_i M[i, j] z_i`` (divided by ``k`` if ``normalize``).
+
+    Args:
+        codes: ``(k, r)`` codes of the k targets.
+        masks: ``(k, m)`` masks (one per target, values in ``[0, 1]``).
+        normalize: the paper's ``1/k`` normalisation.
+
+    Returns:
+        ``(m, r) float64``.
+
+    >>> mix_codes(np.array([[1.0, 0.0], [0.0, 2.0]]), np.array([[1.0, 0.0], [0.0, 1.0]]))
+    array([[1., 0.],
+           [0., 2.]])
+    """
+    codes = _to_numpy(codes)
+    if codes.ndim != 2 or codes.shape[0] == 0:
+        raise ValueError(f"codes must have shape (k, r), got {codes.shape}")
+    if not np.all(np.isfinite(codes)):
+        raise ValueError("codes hold NaN or infinite values")
+    k = codes.shape[0]
+    if isinstance(masks, torch.Tensor):
+        masks = _to_numpy(masks)
+    n_faces = np.shape(masks[0])[0] if len(masks) and np.ndim(masks[0]) == 1 else -1
+    M = validate_masks(masks, n_faces, n_masks=k)
+    out = M.T @ codes
+    return out / k if normalize else out
+
+
+def mix_poses(model, ctx_S, targets, masks, normalize: bool = False, t: float = 1.0) -> np.ndarray:
+    """Mix several poses region by region: decode ``t * sum_i M_i z_i`` on the source.
+
+    Args:
+        model: PaNDaS model.
+        ctx_S: source ``MeshContext`` or ``(V, F)``.
+        targets: k targets (``MeshContext`` or ``(V, F)``, any connectivity).
+        masks: ``(k, m)`` masks, ``masks[i]`` says where target i applies.
+        normalize: divide the mixed code by ``k`` (the paper's normalisation).
+        t: time along the mixed code (1 = the mixed pose).
+
+    Returns:
+        ``(n, 3) float64``.
+    """
+    ctx_S = as_context(model, ctx_S)
+    targets = list(targets)
+    if not targets:
+        raise ValueError("mix_poses: give at least one target")
+    masks = validate_masks(masks, ctx_S.n_faces, n_masks=len(targets))
+    Z = mix_codes(encode(model, ctx_S, targets), masks, normalize=normalize)
+    return Interpolator(model, ctx_S, code=Z).frame(t)
+
+
+@dataclass(frozen=True)
+class CodeStats:
+    """Mean and principal directions of a collection of codes.
+
+    Attributes:
+        mean: ``(r,)`` mean code.
+        directions: ``(k, r)`` orthonormal principal directions (rows), by decreasing variance;
+            sign fixed so that each row's largest-magnitude entry is positive.
+        stddevs: ``(k,)`` standard deviation of the codes along each direction (``N - 1``
+            normalisation).
+        explained_variance_ratio: ``(k,)`` share of the total variance along each direction.
+    """
+
+    mean: np.ndarray
+    directions: np.ndarray
+    stddevs: np.ndarray
+    explained_variance_ratio: np.ndarray
+
+    @classmethod
+    def fit(cls, codes, n_components: int | None = None) -> "CodeStats":
+        """PCA of ``codes (N, r)`` (N >= 2); ``n_components`` defaults to ``min(N - 1, r)``."""
+        Z = _to_numpy(codes)
+        if Z.ndim != 2 or Z.shape[0] < 2:
+            raise ValueError(f"codes must have shape (N, r) with N >= 2, got {Z.shape}")
+        if not np.all(np.isfinite(Z)):
+            raise ValueError("codes hold NaN or infinite values")
+        N, r = Z.shape
+        kmax = min(N - 1, r)
+        k = kmax if n_components is None else int(n_components)
+        if not 1 <= k <= kmax:
+            raise ValueError(f"n_components must be in [1, {kmax}] for {N} codes of size {r}, got {n_components}")
+        mean = Z.mean(axis=0)
+        _, s, Vt = np.linalg.svd(Z - mean, full_matrices=False)
+        var = s**2 / (N - 1)
+        dirs = Vt[:k].copy()
+        big = np.argmax(np.abs(dirs), axis=1)
+        dirs *= np.sign(dirs[np.arange(k), big])[:, None]
+        total = var.sum()
+        ratio = var[:k] / total if total > 0 else np.zeros(k)
+        return cls(mean=mean, directions=dirs, stddevs=np.sqrt(var[:k]), explained_variance_ratio=ratio)
+
+    @property
+    def n_components(self) -> int:
+        return self.directions.shape[0]
+
+    def project(self, codes) -> np.ndarray:
+        """Coordinates ``(N, k)`` of ``codes (N, r)`` (or ``(r,)`` -> ``(k,)``) on the directions."""
+        Z = _to_numpy(codes)
+        if Z.shape[-1] != self.mean.shape[0]:
+            raise ValueError(f"codes must end with dimension {self.mean.shape[0]}, got {Z.shape}")
+        return (Z - self.mean) @ self.directions.T
+
+    def along(self, direction: int, sigmas: Sequence[float]) -> np.ndarray:
+        """Codes ``mean + s * stddev[d] * directions[d]`` for each ``s`` in ``sigmas``: ``(len(sigmas), r)``."""
+        d = int(direction)
+        if not 0 <= d < self.n_components:
+            raise ValueError(f"direction must be in [0, {self.n_components - 1}], got {direction}")
+        s = np.asarray(sigmas, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(s)):
+            raise ValueError("sigmas hold NaN or infinite values")
+        return self.mean + (s * self.stddevs[d])[:, None] * self.directions[d]
+
+    def sample(self, n: int, rng, n_components: int | None = None) -> np.ndarray:
+        """``n`` codes from the Gaussian of the first ``n_components`` directions: ``(n, r)``.
+
+        Args:
+            n: number of codes.
+            rng: ``numpy.random.Generator`` or an int seed.
+            n_components: directions used (default all).
+        """
+        if int(n) < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        k = self.n_components if n_components is None else int(n_components)
+        if not 1 <= k <= self.n_components:
+            raise ValueError(f"n_components must be in [1, {self.n_components}], got {n_components}")
+        rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        eps = rng.standard_normal((int(n), k))
+        return self.mean + (eps * self.stddevs[:k]) @ self.directions[:k]

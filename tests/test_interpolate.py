@@ -1,0 +1,234 @@
+"""Inference: interpolation, masks, pose mixing and code statistics on a random tiny PaNDaS.
+
+The model is untrained (its generator's last layer re-drawn), so the checks are the algebraic
+properties of the method: gamma(0) = S, gamma(1) = forward, identity Jacobians off the mask,
+soft masks acting like local times, mixing by complementary masks.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from pandas_nb import interpolate as ip
+from pandas_nb.masks import geodesic_ball_mask, mask_from_vertices
+from tests._interp_fixtures import deform, random_model, sphere
+
+EYE = np.eye(3)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = random_model()
+    V, F = sphere(2)
+    ctx_S = model.prepare(V, F, cache_dir=False)
+    ctx_T = model.prepare(deform(V, 0), F, cache_dir=False)
+    ctx_T2 = model.prepare(deform(V, 1), F, cache_dir=False)
+    return model, V, F, ctx_S, ctx_T, ctx_T2
+
+
+def test_endpoints(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    frames = ip.interpolate(model, ctx_S, ctx_T, [0.0, 1.0])
+    assert frames.shape == (2, len(V), 3) and frames.dtype == np.float64
+    np.testing.assert_allclose(frames[0], V, rtol=0, atol=1e-10)
+    with torch.no_grad():
+        X_fwd = model.forward(ctx_S, ctx_T).numpy()
+    np.testing.assert_allclose(frames[1], X_fwd, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ip.reconstruct(model, ctx_S, ctx_T), X_fwd, rtol=0, atol=1e-12)
+    assert np.abs(frames[1] - V).max() > 0.01  # the random model does deform
+    # an all-zero mask at t = 1 is the source, and so is a target equal to the source
+    zero = ip.interpolate(model, ctx_S, ctx_T, [1.0], mask=np.zeros(len(F)))
+    np.testing.assert_allclose(zero[0], V, rtol=0, atol=1e-10)
+    same = ip.interpolate(model, ctx_S, ctx_S, [0.5, 1.0])
+    np.testing.assert_allclose(same, np.broadcast_to(V, same.shape), rtol=0, atol=1e-10)
+
+
+def test_frames_match_single_frames_and_uniform_mask_is_time(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    interp = ip.Interpolator(model, ctx_S, ctx_T)
+    ts = np.linspace(0, 1, 5)
+    batch = interp.frames(ts, batch_size=3)
+    singles = np.stack([interp.frame(t) for t in ts])
+    np.testing.assert_allclose(batch, singles, rtol=0, atol=1e-6)
+    # a uniform soft mask of value a at t = 1 is the frame at t = a
+    for a in (0.25, 0.6):
+        np.testing.assert_allclose(interp.frame(1.0, mask=np.full(len(F), a)), interp.frame(a), rtol=0, atol=1e-6)
+    # the frames move away from the source steadily along t (the random map is smooth)
+    dist = np.linalg.norm(batch - V, axis=2).mean(axis=1)
+    assert np.all(np.diff(dist) > 0)
+
+
+def test_fast_path_matches_model_decode(setup):
+    model, V, F, ctx_S, ctx_T, ctx_T2 = setup
+    mask = geodesic_ball_mask(V, F, 5, radius=0.6, falloff=0.5)
+    fast = ip.Interpolator(model, ctx_S, ctx_T, mask=mask)
+    ref = ip.Interpolator(model, ctx_S, ctx_T, mask=mask, fast=False)
+    assert fast.fast and not ref.fast
+    ts = [0.0, 0.4, 1.0]
+    np.testing.assert_allclose(fast.frames(ts), ref.frames(ts), rtol=0, atol=1e-6)
+    for m_ in (None, np.ones(len(F))):
+        Xf, Jf = fast.frame(0.7, mask=m_, return_jacobians=True)
+        with torch.no_grad():
+            Xm, Jm = model.decode(ctx_S, torch.as_tensor(fast.code_at(0.7, m_)), u=fast.u)
+        np.testing.assert_allclose(Jf, Jm.double().numpy(), rtol=0, atol=1e-6)
+        np.testing.assert_allclose(Xf, Xm.numpy(), rtol=0, atol=1e-6)
+    Z = ip.mix_codes(ip.encode(model, ctx_S, [ctx_T, ctx_T2]), np.stack([mask, 1 - mask]))
+    np.testing.assert_allclose(ip.Interpolator(model, ctx_S, code=Z).frames([0.5, 1.0]),
+                               ip.Interpolator(model, ctx_S, code=Z, fast=False).frames([0.5, 1.0]),
+                               rtol=0, atol=1e-6)
+
+
+def test_binary_mask_keeps_identity_off_the_mask(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    mask = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 2] > 0.2), rule="min")
+    assert 0 < mask.sum() < len(F)
+    interp = ip.Interpolator(model, ctx_S, ctx_T, mask=mask)
+    _, J_full = ip.Interpolator(model, ctx_S, ctx_T).frame(1.0, return_jacobians=True)
+    for t in (0.3, 1.0):
+        X, J = interp.frame(t, return_jacobians=True)
+        off = mask == 0
+        assert np.array_equal(J[off], np.broadcast_to(EYE, J[off].shape))  # exactly the identity
+        assert np.abs(J[~off] - EYE).max() > 1e-3
+    np.testing.assert_allclose(J[~off], J_full[~off], rtol=0, atol=1e-5)
+    # the deformation concentrates on the masked region
+    disp = np.linalg.norm(X - V, axis=1)
+    inside = np.zeros(len(V), bool)
+    inside[F[mask == 1].ravel()] = True
+    assert disp[inside].mean() > 2 * disp[V[:, 2] < -0.5].mean()
+
+
+def test_soft_mask_gives_each_face_its_own_time(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    mask = geodesic_ball_mask(V, F, 0, radius=0.5, falloff=0.8)
+    levels = np.unique(np.round(mask, 12))
+    assert len(levels) > 5  # really soft
+    interp = ip.Interpolator(model, ctx_S, ctx_T)
+    _, J_soft = interp.frame(1.0, mask=mask, return_jacobians=True)
+    # face j with mask a has the Jacobian the whole shape has at time a
+    for a in (0.0, levels[len(levels) // 3], levels[2 * len(levels) // 3], 1.0):
+        faces = np.flatnonzero(np.isclose(mask, a, rtol=0, atol=1e-12))
+        _, J_a = interp.frame(float(a), return_jacobians=True)
+        np.testing.assert_allclose(J_soft[faces], J_a[faces], rtol=0, atol=1e-5)
+    # between the two binary extremes: the deviation from identity is zero where the mask is,
+    # full where it is 1, and grows with the mask (here in the generator's near-linear regime)
+    dev = np.linalg.norm(J_soft - EYE, axis=(1, 2))
+    _, J_full = interp.frame(1.0, return_jacobians=True)
+    dev_full = np.linalg.norm(J_full - EYE, axis=(1, 2))
+    ratio = dev[mask > 0.05] / dev_full[mask > 0.05]
+    order = np.argsort(mask[mask > 0.05])
+    bins = [ratio[order][b].mean() for b in np.array_split(np.arange(order.size), 4)]
+    assert np.all(np.diff(bins) > 0)
+    assert np.all(dev[mask == 0] == 0)
+
+
+def test_pose_mixing_with_complementary_masks(setup):
+    model, V, F, ctx_S, ctx_T, ctx_T2 = setup
+    M = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 0] > 0), rule="min")
+    masks = np.stack([M, 1 - M])
+    codes = ip.encode(model, ctx_S, [ctx_T, ctx_T2])
+    assert codes.shape == (2, model.config.code_dim)
+    Z = ip.mix_codes(codes, masks)
+    np.testing.assert_allclose(Z[M == 1], np.broadcast_to(codes[0], Z[M == 1].shape))
+    np.testing.assert_allclose(Z[M == 0], np.broadcast_to(codes[1], Z[M == 0].shape))
+    _, J_mix = ip.Interpolator(model, ctx_S, code=Z).frame(1.0, return_jacobians=True)
+    _, J1 = ip.Interpolator(model, ctx_S, ctx_T).frame(1.0, return_jacobians=True)
+    _, J2 = ip.Interpolator(model, ctx_S, ctx_T2).frame(1.0, return_jacobians=True)
+    np.testing.assert_allclose(J_mix[M == 1], J1[M == 1], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(J_mix[M == 0], J2[M == 0], rtol=0, atol=1e-5)
+    X_mix = ip.mix_poses(model, ctx_S, [ctx_T, ctx_T2], masks)
+    np.testing.assert_allclose(X_mix, ip.Interpolator(model, ctx_S, code=Z).frame(1.0), atol=1e-10)
+    # one target under complementary masks is the target's reconstruction
+    X_same = ip.mix_poses(model, ctx_S, [ctx_T, ctx_T], masks)
+    np.testing.assert_allclose(X_same, ip.reconstruct(model, ctx_S, ctx_T), rtol=0, atol=1e-5)
+    # full masks on two copies: the sum is 2 z, the paper's 1/k normalisation gives back z
+    full = np.ones((2, len(F)))
+    X_norm = ip.mix_poses(model, ctx_S, [ctx_T, ctx_T], full, normalize=True)
+    np.testing.assert_allclose(X_norm, ip.reconstruct(model, ctx_S, ctx_T), rtol=0, atol=1e-5)
+    X_sum = ip.mix_poses(model, ctx_S, [ctx_T, ctx_T], full)
+    X_twice = ip.Interpolator(model, ctx_S, ctx_T, allow_extrapolation=True).frame(2.0)
+    np.testing.assert_allclose(X_sum, X_twice, rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="one mask per target"):
+        ip.mix_poses(model, ctx_S, [ctx_T, ctx_T2], masks[:1])
+
+
+def test_scan_target_is_encoded_on_its_own_mesh(setup):
+    model, V, F, ctx_S, _, _ = setup
+    Vs, Fs = sphere(3)  # another connectivity (642 vertices)
+    ctx_scan = model.prepare(deform(Vs, 0), Fs, cache_dir=False)
+    interp = ip.Interpolator(model, ctx_S, ctx_scan)
+    with torch.no_grad():
+        z_ref = (model.shape_code(ctx_scan) - model.shape_code(ctx_S)).numpy()
+    np.testing.assert_allclose(interp.z.numpy(), z_ref, rtol=0, atol=1e-6)
+    frames = interp.frames([0.0, 0.5, 1.0])
+    assert frames.shape == (3, len(V), 3)
+    np.testing.assert_allclose(frames[0], V, rtol=0, atol=1e-10)
+    # a (V, F) pair works as well as a context
+    frames2 = ip.interpolate(model, (V, F), (deform(Vs, 0), Fs), [0.5])
+    np.testing.assert_allclose(frames2[0], frames[1], rtol=0, atol=1e-6)
+
+
+def test_bad_inputs(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    interp = ip.Interpolator(model, ctx_S, ctx_T)
+    with pytest.raises(ValueError, match=f"{len(F) - 1} values but the source mesh has {len(F)} faces"):
+        interp.frame(0.5, mask=np.ones(len(F) - 1))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        interp.frame(0.5, mask=np.full(len(F), 1.5))
+    with pytest.raises(ValueError, match="times must lie in"):
+        interp.frames([0.0, 1.2])
+    with pytest.raises(ValueError, match="faces"):
+        interp.mask = np.ones(3)
+    interp.mask = np.zeros(len(F))
+    np.testing.assert_allclose(interp.frame(1.0), V, atol=1e-10)
+    with pytest.raises(ValueError, match="exactly one of"):
+        ip.Interpolator(model, ctx_S)
+    with pytest.raises(ValueError, match="code must have shape"):
+        ip.Interpolator(model, ctx_S, code=np.zeros(model.config.code_dim + 1))
+    with pytest.raises(ValueError, match="MeshContext"):
+        ip.as_context(model, V)
+
+
+def test_code_stats_against_numpy_pca():
+    rng = np.random.default_rng(1)
+    r, N = 6, 4000
+    A = rng.standard_normal((r, r))
+    true_cov = A @ np.diag([5.0, 3.0, 1.0, 0.5, 0.1, 0.01]) @ A.T
+    mean = rng.standard_normal(r)
+    codes = rng.multivariate_normal(mean, true_cov, size=N)
+    stats = ip.CodeStats.fit(codes)
+    np.testing.assert_allclose(stats.mean, codes.mean(0), atol=1e-12)
+    evals, evecs = np.linalg.eigh(np.cov(codes.T))
+    evals, evecs = evals[::-1], evecs[:, ::-1]
+    np.testing.assert_allclose(stats.stddevs, np.sqrt(evals), rtol=1e-8)
+    np.testing.assert_allclose(np.abs(stats.directions @ evecs), np.eye(r), atol=1e-6)
+    np.testing.assert_allclose(stats.directions @ stats.directions.T, np.eye(r), atol=1e-12)
+    np.testing.assert_allclose(stats.explained_variance_ratio, evals / evals.sum(), rtol=1e-8)
+    # along: coordinates on the chosen direction are the sigmas, zero on the others
+    along = stats.along(1, [-2.0, 0.0, 3.0])
+    coords = stats.project(along)
+    np.testing.assert_allclose(coords[:, 1] / stats.stddevs[1], [-2.0, 0.0, 3.0], atol=1e-10)
+    np.testing.assert_allclose(np.delete(coords, 1, axis=1), 0.0, atol=1e-10)
+    # samples have the fitted mean and covariance; seeded and Generator rngs agree
+    S = stats.sample(20000, 7)
+    np.testing.assert_array_equal(S, stats.sample(20000, np.random.default_rng(7)))
+    np.testing.assert_allclose(S.mean(0), stats.mean, atol=0.1)
+    np.testing.assert_allclose(np.cov(S.T), np.cov(codes.T), atol=0.25)
+    S2 = stats.sample(50, 0, n_components=2)
+    np.testing.assert_allclose(stats.project(S2)[:, 2:], 0.0, atol=1e-10)
+    with pytest.raises(ValueError, match="N >= 2"):
+        ip.CodeStats.fit(codes[:1])
+    with pytest.raises(ValueError, match="direction must be"):
+        stats.along(r, [1.0])
+
+
+def test_code_stats_decode_on_model(setup):
+    model, V, F, ctx_S, ctx_T, ctx_T2 = setup
+    codes = ip.encode(model, ctx_S, np.stack([deform(V, 0), deform(V, 1), 0.5 * (deform(V, 0) + V)]))
+    with torch.no_grad():
+        np.testing.assert_allclose(codes[0], model.code(ctx_S, ctx_T).numpy(), atol=1e-6)
+    stats = ip.CodeStats.fit(codes)
+    assert stats.n_components == 2
+    interp = ip.Interpolator(model, ctx_S, code=stats.mean)
+    X = interp.decode(stats.along(0, [1.0])[0])
+    assert X.shape == (len(V), 3) and np.all(np.isfinite(X))
+    np.testing.assert_allclose(interp.decode(np.zeros(model.config.code_dim)), V, atol=1e-10)
