@@ -3,20 +3,22 @@
 Both run on the same ~5k-face mesh in the same process, interleaved, and the medians are
 compared. Precomputation is excluded from both timed loops and reported separately:
 
-* PaNDaS: ``Interpolator(model, S, T)`` (local features u, code z) and the Poisson
+* PaNDaS: ``Interpolator(model, S, T)`` (local features u, code z, h(u, 0)) and the Poisson
   factorisation (built by a first, untimed frame). A timed frame is ``Interpolator.frame(t, mask)``:
-  one generator pass over the m faces and one Poisson solve, returned as numpy.
+  one generator pass and one Poisson solve, returned as numpy.
 * ARAP: ``igl.arap_precomputation`` (untimed); a timed solve is ``igl.arap_solve`` with
   ``max_iter = 10`` from the rest pose, with handles taken from the target.
 
-Rows: a frame under a soft geodesic-ball mask (the generator runs on the faces inside it), a frame
-with the full mask (every face), and the same full frame through ``model.decode_batch``
-(``Interpolator(fast=False)``: two generator passes and the autograd-ready torch solve).
+Rows: a frame under a mask (a soft geodesic ball, or dataset parts with ``--mask-parts``; the
+generator runs on the faces where it is non-zero), a frame with the full mask (every face), and
+the same full frame through ``model.decode_batch`` (``Interpolator(fast=False)``: two generator
+passes and the autograd-ready torch solve).
 
 Usage (from the repository root)::
 
     PYTHONPATH=$PWD python benchmarks/bench_decode.py [--preset cpu-fast] [--ckpt CKPT]
-        [--mesh MESH.obj | --data DIR] [--repeats 30] [--threads 1] [--device cpu]
+        [--mesh MESH.obj | --data DIR [--mask-parts index]] [--repeats 30] [--threads 1]
+        [--device cpu] [--json OUT.json]
 
 Without ``--mesh`` or ``--data`` the source is a level-4 icosphere (2562 vertices, 5120 faces)
 and the target a smooth non-rigid bend of it; ``--data DIR`` takes the source and a pose of a
@@ -48,20 +50,28 @@ def _target(V: np.ndarray) -> np.ndarray:
     return V * np.array([1.1, 1.0, 0.9]) + bend
 
 
-def _source_and_target(args) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+def _source_and_target(args):
+    """(V, F, V_target, description, mask or None)."""
     if args.data:
         from pandas_nb.dataset import load_dataset
+        from pandas_nb.masks import mask_from_parts
 
         ds = load_dataset(args.data)
         others = [i for i in range(len(ds.V)) if i != ds.source_index]
-        return ds.source, ds.F, ds.V[others[0]], f"dataset {args.data} (source and pose {others[0]})"
+        mask = None
+        if args.mask_parts:
+            if ds.labels is None:
+                raise ValueError(f"--mask-parts: dataset {args.data} has no part labels")
+            parts = [p for p in ds.part_names if any(p.startswith(q) for q in args.mask_parts.split(","))]
+            mask = mask_from_parts(ds.F, ds.labels, parts, part_names=ds.part_names)
+        return ds.source, ds.F, ds.V[others[0]], f"dataset {args.data} (source and pose {others[0]})", mask
     if args.mesh:
         from pandas_nb.mesh import load_mesh
 
         V, F = load_mesh(args.mesh)
-        return V, F, _target(V), f"{args.mesh} (target: a smooth bend of it)"
+        return V, F, _target(V), f"{args.mesh} (target: a smooth bend of it)", None
     V, F = icosphere(4)
-    return V, F, _target(V), "icosphere level 4 (target: a smooth bend of it)"
+    return V, F, _target(V), "icosphere level 4 (target: a smooth bend of it)", None
 
 
 def _median_ms(samples: list[float]) -> float:
@@ -74,6 +84,9 @@ def main(argv=None) -> dict:
     p.add_argument("--ckpt", default=None, help="use this checkpoint (path or shipped name) instead")
     p.add_argument("--mesh", default=None, help="source mesh file (default: icosphere level 4)")
     p.add_argument("--data", default=None, help="dataset folder (python -m data_synth make ...): its source and first pose")
+    p.add_argument("--mask-parts", default=None,
+                   help="with --data: mask = the parts whose names start with these (comma-separated), "
+                        "instead of a geodesic ball")
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=1, help="torch threads (libigl ARAP is single-threaded)")
     p.add_argument("--device", default="cpu")
@@ -81,7 +94,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
 
-    V, F, VT, mesh_name = _source_and_target(args)
+    V, F, VT, mesh_name, mask = _source_and_target(args)
     if args.ckpt:
         from pandas_nb.pretrained import resolve_checkpoint
         from pandas_nb.train import load_checkpoint
@@ -98,7 +111,11 @@ def main(argv=None) -> dict:
         model_name = f"random PaNDaS, preset {args.preset}"
     model = model.to(args.device).eval()
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    mask = geodesic_ball_mask(V, F, 0, radius=0.3 * diag, falloff=0.1 * diag)
+    if mask is None:
+        mask = geodesic_ball_mask(V, F, 0, radius=0.3 * diag, falloff=0.1 * diag)
+        mask_name = "soft geodesic ball"
+    else:
+        mask_name = f"parts {args.mask_parts}*"
 
     # ---- precomputation (untimed loops; reported)
     t0 = time.perf_counter()
@@ -158,7 +175,7 @@ def main(argv=None) -> dict:
         "decode_masked_frame_ms": _median_ms(dec_mask),
         "decode_full_mask_frame_ms": _median_ms(dec_full),
         "decode_full_mask_model_decode_ms": _median_ms(dec_ref),
-        "mask_mean": float(mask.mean()), "mask_nonzero_faces": int((mask > 0).sum()),
+        "mask": mask_name, "mask_mean": float(mask.mean()), "mask_nonzero_faces": int((mask > 0).sum()),
         "arap_10_iterations_ms": _median_ms(arap),
         "precompute_prepare_S_and_T_ms": 1e3 * (t1 - t0),
         "precompute_u_and_z_ms": 1e3 * (t2 - t1),
@@ -170,14 +187,14 @@ def main(argv=None) -> dict:
 
     print(f"mesh: {mesh_name}, {len(V)} vertices, {len(F)} faces; model: {model_name}; "
           f"device {args.device}, torch threads {args.threads}; medians of {args.repeats}")
-    print(f"soft mask: geodesic ball, non-zero on {res['mask_nonzero_faces']} of {len(F)} faces "
+    print(f"mask: {mask_name}, non-zero on {res['mask_nonzero_faces']} of {len(F)} faces "
           f"(mean value {res['mask_mean']:.2f})")
     print(f"{'step':<48}{'median ms':>12}")
-    print(f"{'PaNDaS frame, soft mask (generator + solve)':<48}{res['decode_masked_frame_ms']:>12.2f}")
+    print(f"{'PaNDaS frame, mask (generator + solve)':<48}{res['decode_masked_frame_ms']:>12.2f}")
     print(f"{'PaNDaS frame, full mask (generator + solve)':<48}{res['decode_full_mask_frame_ms']:>12.2f}")
     print(f"{'  same, through model.decode_batch (fast=False)':<48}{res['decode_full_mask_model_decode_ms']:>12.2f}")
     print(f"{'libigl ARAP, 10 iterations':<48}{res['arap_10_iterations_ms']:>12.2f}")
-    print(f"{'ratio PaNDaS frame (soft mask) / ARAP':<48}{res['ratio_masked_decode_to_arap']:>12.3f}")
+    print(f"{'ratio PaNDaS frame (mask) / ARAP':<48}{res['ratio_masked_decode_to_arap']:>12.3f}")
     print(f"{'ratio PaNDaS frame (full mask) / ARAP':<48}{res['ratio_full_decode_to_arap']:>12.3f}")
     print("precomputation (once, not in the loops above):")
     for k in ("precompute_prepare_S_and_T_ms", "precompute_u_and_z_ms",
