@@ -232,3 +232,45 @@ def test_code_stats_decode_on_model(setup):
     X = interp.decode(stats.along(0, [1.0])[0])
     assert X.shape == (len(V), 3) and np.all(np.isfinite(X))
     np.testing.assert_allclose(interp.decode(np.zeros(model.config.code_dim)), V, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def hand(tmp_path_factory):
+    """A small data_synth hand dataset (3 poses, 1000 faces, one scan), through its CLI."""
+    import subprocess
+    import sys
+
+    from pandas_nb.dataset import load_dataset
+
+    out = tmp_path_factory.mktemp("hand")
+    subprocess.run([sys.executable, "-m", "data_synth", "make", "--family", "hand", "--n", "3", "--seed", "0",
+                    "--out", str(out), "--faces", "1000", "--scans", "1", "--frames", "2", "--quiet"], check=True)
+    return load_dataset(out)
+
+
+def test_part_mask_and_scan_target_on_a_synthetic_hand(hand):
+    from pandas_nb.masks import mask_from_parts
+
+    model = random_model(seed=3)
+    ds = hand
+    ctx_S = model.prepare(ds.source, ds.F, cache_dir=False)
+    index = [p for p in ds.part_names if p.startswith("index")]
+    mask = mask_from_parts(ds.F, ds.labels, index, part_names=ds.part_names, rule="min")
+    assert 0 < mask.sum() < 0.3 * len(mask)
+    scan = ds.scans[0]
+    assert len(scan.F) != len(ds.F)  # another connectivity
+    ctx_scan = model.prepare(scan.V, scan.F, cache_dir=False)
+    interp = ip.Interpolator(model, ctx_S, ctx_scan, mask=mask)
+    X, J = interp.frame(1.0, return_jacobians=True)
+    assert X.shape == ds.source.shape
+    assert np.array_equal(J[mask == 0], np.broadcast_to(EYE, J[mask == 0].shape))
+    # the deformation is on the index finger: vertices of other parts move less on average
+    disp = np.linalg.norm(X - ds.source, axis=1)
+    on_index = np.isin(ds.labels, [ds.part_names.index(p) for p in index])
+    far = np.isin(ds.labels, [ds.part_names.index(p) for p in ds.part_names if p.startswith(("pinky", "forearm"))])
+    assert disp[on_index].mean() > 3 * disp[far].mean()
+    # mixing two dataset poses by complementary part masks, as a code
+    others = [i for i in range(len(ds.V)) if i != ds.source_index]
+    codes = ip.encode(model, ctx_S, ds.V[others])
+    Z = ip.mix_codes(codes, np.stack([mask, 1 - mask]))
+    np.testing.assert_allclose(Z[mask == 1], np.broadcast_to(codes[0], Z[mask == 1].shape))
