@@ -253,7 +253,7 @@ def save_checkpoint(path, model: PaNDaS, train_config: TrainConfig | None = None
                        for k, v in model.state_dict().items()},
         "optimizer": optimizer.state_dict() if optimizer is not None else {},
         "step": int(step),
-        "torch_version": torch.__version__,
+        "torch_version": f"{torch.__version__}",
     }
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(ckpt, tmp)
@@ -337,7 +337,7 @@ def load_checkpoint(path_or_name, map_location="cpu", expected_fingerprint: str 
 
 
 def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config: TrainConfig | None = None,
-          resume=None, progress: bool = True, cache_dir=None) -> TrainResult:
+          resume=None, progress: bool = True, cache_dir=None, stop_after: int | None = None) -> TrainResult:
     """Train PaNDaS on a dataset (folder or :class:`pandas_nb.dataset.Dataset`).
 
     Args:
@@ -350,6 +350,8 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
             training continues up to ``train_config.steps``.
         progress: tqdm bars (rank 0 only).
         cache_dir: operator cache folder (see :func:`pandas_nb.operators.diffusion_operators`).
+        stop_after: stop after this many steps (of the ``train_config.steps`` schedule) and save, as
+            an interrupted run would; ``resume`` then continues exactly (training in chunks).
 
     Returns:
         :class:`TrainResult`. Raises ``FloatingPointError`` naming the step if the loss is not finite.
@@ -426,7 +428,8 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
     if resume is not None:
         metrics.update(ck["metrics"])
         metrics["train_seconds_before"] = metrics.get("train_seconds", 0.0)
-    bar = tqdm(range(start, tc.steps), desc="train", disable=not (progress and rank == 0), initial=start, total=tc.steps)
+    end = tc.steps if stop_after is None else min(tc.steps, int(stop_after))
+    bar = tqdm(range(start, end), desc="train", disable=not (progress and rank == 0), initial=start, total=tc.steps)
     for step in bar:
         lr = tc.lr_at(step)
         for group in opt.param_groups:
@@ -460,22 +463,22 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
         curves["lr"].append(lr)
         if rank == 0:
             bar.set_postfix(loss=f"{lv:.3g}", val=f"{val_rms:.4f}")
-        if (step + 1) % tc.val_every == 0 and step + 1 < tc.steps:
+        if (step + 1) % tc.val_every == 0 and step + 1 < end:
             validate(step + 1)
     bar.close()
-    metrics["steps"] = tc.steps
+    metrics["steps"] = end
     metrics["world_size"] = world
     metrics["train_seconds"] = metrics.pop("train_seconds_before", 0.0) + time.perf_counter() - t0
     if rank == 0 and len(test_idx):
         metrics["test"] = evaluate_reconstruction(model, ds, test_idx, tc.batch_size, cache_dir=cache_dir)
     if rank == 0 and len(val_idx):
         metrics["val"] = evaluate_reconstruction(model, ds, val_idx[: tc.max_val_shapes], tc.batch_size, cache_dir=cache_dir)
-        if not curves["val_step"] or curves["val_step"][-1] != tc.steps:
-            curves["val_step"].append(tc.steps)
+        if not curves["val_step"] or curves["val_step"][-1] != end:
+            curves["val_step"].append(end)
             curves["val_rms_over_diag"].append(metrics["val"]["rms_over_diag_mean"])
     saved = None
     if rank == 0 and out is not None:
-        saved = save_checkpoint(out, model, tc, data_info, metrics, curves, opt, tc.steps)
+        saved = save_checkpoint(out, model, tc, data_info, metrics, curves, opt, end)
     model.eval()
     return TrainResult(model, metrics, curves, saved)
 

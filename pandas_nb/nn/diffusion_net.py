@@ -133,8 +133,9 @@ class LearnedTimeDiffusion(nn.Module):
     .. math:: \mathrm{out} = \Phi \,\big(c \odot \Phi^\top (M x)\big), \quad
               c_{kc} = e^{-\lambda_k t_c}, \quad t_c = \max(\theta_c, 10^{-8})
 
-    with ``c`` set to 0 where it is below ``floor`` (denormal guard). At ``t = 0`` it is the
-    projection on the first ``k`` eigenvectors (a low-pass filter of the input).
+    with ``c`` set to 0 where it is below ``floor`` (denormal guard). Times start at 0, where the
+    layer is the projection on the first ``k`` eigenvectors (a low-pass filter of the input); the
+    clamp passes gradients straight through so that they can grow.
     """
 
     def __init__(self, channels: int, floor: float = DENORMAL_FLOOR):
@@ -145,7 +146,10 @@ class LearnedTimeDiffusion(nn.Module):
 
     def coefficients(self, evals: torch.Tensor) -> torch.Tensor:
         """(..., k, C) spectral multipliers ``exp(-lambda_k t_c)`` (evals (..., k)), denormal guard applied."""
-        t = self.diffusion_time.clamp(min=1e-8)
+        theta = self.diffusion_time
+        # clamped value, identity gradient: a clamp alone has zero gradient below 1e-8, so times
+        # initialised at 0 would never move
+        t = theta + (theta.clamp(min=1e-8) - theta).detach()
         c = torch.exp(-evals[..., :, None] * t)
         return torch.where(c < self.floor, torch.zeros_like(c), c)
 

@@ -1,0 +1,224 @@
+"""DiffusionNet layers, the Jacobian generator, the PaNDaS model and the loss."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+import torch
+
+from pandas_nb.losses import jacobian_normals, normal_cosine_loss, pandas_loss, rms_over_diag, vertex_mse
+from pandas_nb.mesh import face_normals
+from pandas_nb.nn import DiffusionNet, JacobianGenerator, PaNDaS, PaNDaSConfig, diffusion_tensors
+from pandas_nb.nn.diffusion_net import (DENORMAL_FLOOR, LearnedTimeDiffusion, SpatialGradientFeatures,
+                                        stack_diffusion_tensors)
+from pandas_nb.operators import compute_diffusion_operators, cotan_laplacian, icosphere, mass_matrix
+from pandas_nb.poisson import PoissonSolver
+
+from _model_fixtures import bend, finger
+
+
+@pytest.fixture(scope="module")
+def sphere1():
+    V, F = icosphere(1)  # 42 vertices: the full eigenbasis is cheap
+    return V, F, compute_diffusion_operators(V, F, len(V))
+
+
+def test_spectral_diffusion_matches_matrix_exponential(sphere1):
+    """With the full eigenbasis, spectral diffusion is exp(-t M^-1 L) x (dense reference)."""
+    V, F, ops = sphere1
+    dt = diffusion_tensors(ops, F, dtype=torch.float64)
+    layer = LearnedTimeDiffusion(3).double()
+    times = torch.tensor([0.0, 0.05, 0.4], dtype=torch.float64)
+    with torch.no_grad():
+        layer.diffusion_time.copy_(times)
+    x = torch.as_tensor(np.random.default_rng(0).normal(size=(len(V), 3)))
+    out = layer(x, dt.mass, dt.evals, dt.evecs).detach().numpy()
+    A = np.linalg.solve(mass_matrix(V, F).toarray(), cotan_laplacian(V, F).toarray())
+    for c, t in enumerate(times.tolist()):
+        ref = scipy.linalg.expm(-max(t, 1e-8) * A) @ x[:, c].numpy()
+        np.testing.assert_allclose(out[:, c], ref, atol=1e-8)
+
+
+def test_denormal_guard_gives_exact_zeros():
+    layer = LearnedTimeDiffusion(2)
+    with torch.no_grad():
+        layer.diffusion_time.copy_(torch.tensor([1.0, 50.0]))
+    evals = torch.linspace(0, 100, 64)
+    c = layer.coefficients(evals).detach()
+    assert c.dtype == torch.float32
+    # exp(-5000) underflows: no denormals, no tiny values, exact zeros instead
+    assert not ((c > 0) & (c < DENORMAL_FLOOR)).any()
+    assert (c[:, 1][evals * 50 > 70] == 0).all()
+    ref = np.exp(-evals.numpy().astype(np.float64))
+    ref[ref < DENORMAL_FLOOR] = 0.0
+    np.testing.assert_allclose(c[:, 0].numpy(), ref, rtol=1e-5, atol=0)
+    assert (c[:, 0] > 0).sum() > 40  # moderate times keep most coefficients
+
+
+def test_gradient_features_invariant_to_tangent_frame_rotation():
+    torch.manual_seed(0)
+    layer = SpatialGradientFeatures(5).double()
+    gx, gy = torch.randn(30, 5, dtype=torch.float64), torch.randn(30, 5, dtype=torch.float64)
+    theta = torch.rand(30, 1, dtype=torch.float64) * 6.28  # one frame rotation per vertex
+    rx = torch.cos(theta) * gx - torch.sin(theta) * gy
+    ry = torch.sin(theta) * gx + torch.cos(theta) * gy
+    torch.testing.assert_close(layer(gx, gy), layer(rx, ry))
+    # and it is not trivially constant
+    assert layer(gx, gy).std() > 0.1
+
+
+def test_diffusion_net_faces_batch_and_eigenbasis_invariance(sphere1):
+    V, F, ops = sphere1
+    torch.manual_seed(1)
+    net = DiffusionNet(3, 4, width=8, n_blocks=2, outputs_at="faces").double()
+    with torch.no_grad():
+        for b in net.blocks:
+            b.diffusion.diffusion_time.uniform_(0.0, 0.3)
+    dt = diffusion_tensors(ops, F, 16, dtype=torch.float64)
+    x = torch.as_tensor(V)
+    out = net(x, dt)
+    assert out.shape == (len(F), 4)
+    net_v = DiffusionNet(3, 4, width=8, n_blocks=2, outputs_at="vertices").double()
+    net_v.load_state_dict(net.state_dict())
+    xv = net_v(x, dt)
+    torch.testing.assert_close(out, (xv[F[:, 0]] + xv[F[:, 1]] + xv[F[:, 2]]) / 3)
+    # icosphere(1): eigenvalue groups of size 1, 3, 5, 3, 4 -> the first 16 eigenvectors are whole
+    # eigenspaces; flipping signs and rotating inside them changes nothing
+    evecs = dt.evecs.clone()
+    rng = np.random.default_rng(0)
+    for lo, hi in ((1, 4), (4, 9), (12, 16)):
+        Q = torch.as_tensor(np.linalg.qr(rng.normal(size=(hi - lo, hi - lo)))[0])
+        evecs[:, lo:hi] = evecs[:, lo:hi] @ Q
+    evecs[:, 9:12] *= torch.as_tensor(rng.choice([-1.0, 1.0], size=3))
+    torch.testing.assert_close(net(x, dt._replace(evecs=evecs)), out, atol=1e-10, rtol=1e-8)
+    # a batch of two meshes gives what two single calls give
+    V2 = V * [1.0, 1.4, 0.7]
+    dt2 = diffusion_tensors(compute_diffusion_operators(V2, F, 16), F, dtype=torch.float64)
+    both = net(torch.stack([x, torch.as_tensor(V2)]), stack_diffusion_tensors([dt, dt2]))
+    torch.testing.assert_close(both[0], out)
+    torch.testing.assert_close(both[1], net(torch.as_tensor(V2), dt2))
+    with pytest.raises(ValueError, match="expected input of shape"):
+        net(x[:, :2], dt)
+
+
+def _randomise(module, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(torch.randn(p.shape, generator=g, dtype=p.dtype) * 0.5)
+
+
+def test_generator_identity_at_zero_code_is_exact():
+    gen = JacobianGenerator(6, 5, width=16, n_layers=3, groups=4).double()
+    _randomise(gen)  # not just the zero-initialised last layer: any weights
+    u = torch.randn(50, 6, dtype=torch.float64)
+    eye = torch.eye(3, dtype=torch.float64).expand(50, 3, 3)
+    assert torch.equal(gen(u, torch.zeros(5, dtype=torch.float64)), eye)
+    z = torch.randn(5, dtype=torch.float64)
+    mask = (torch.arange(50) % 3 == 0).to(torch.float64)
+    J = gen(u, mask[:, None] * z)
+    assert torch.equal(J[mask == 0], eye[mask == 0])  # unmasked faces: exactly identity
+    assert (J[mask == 1] - eye[mask == 1]).abs().amax(dim=(1, 2)).min() > 1e-6
+    # batched form, same values
+    Jb = gen(u, torch.stack([torch.zeros(5, dtype=torch.float64), z]), batched=True)
+    assert torch.equal(Jb[0], eye)
+    torch.testing.assert_close(Jb[1], gen(u, z))
+    # the identity at z=0 also holds at initialisation for a float32 generator
+    g32 = JacobianGenerator(6, 5, width=16, n_layers=3, groups=4)
+    assert torch.equal(g32(u.float(), torch.randn(5)), torch.eye(3).expand(50, 3, 3))
+    with pytest.raises(ValueError, match="code must be"):
+        gen(u, torch.zeros(49, 5, dtype=torch.float64))
+
+
+@pytest.fixture(scope="module")
+def finger_model():
+    torch.manual_seed(0)
+    model = PaNDaS(PaNDaSConfig.preset("tiny"))
+    _randomise(model.h, 3)
+    V, F = finger(2)
+    S = model.prepare(V, F, cache_dir=False)
+    T = model.prepare(bend(V, 0.7, 0.2), F, cache_dir=False)
+    return model, S, T
+
+
+def test_model_zero_code_returns_source(finger_model):
+    model, S, T = finger_model
+    X, J = model.decode(S, torch.zeros(model.config.code_dim))
+    assert torch.equal(J, torch.eye(3).expand(S.n_faces, 3, 3))
+    assert X.dtype == torch.float64 and float((X - S.verts).detach().abs().max()) < 1e-10
+    assert torch.equal(model.code(S, S), torch.zeros(model.config.code_dim))
+    torch.testing.assert_close(model(S, S), S.verts, atol=1e-10, rtol=0)
+
+
+def test_model_code_decode_and_masks(finger_model):
+    model, S, T = finger_model
+    z = model.code(S, T)
+    assert z.shape == (model.config.code_dim,) and float(z.detach().abs().max()) > 0
+    torch.testing.assert_close(z, model.shape_code(T) - model.shape_code(S))
+    u = model.local_features(S)
+    assert u.shape == (S.n_faces, model.config.local_dim)
+    X, J = model.decode(S, z, u)
+    assert X.shape == (S.n_vertices, 3) and J.shape == (S.n_faces, 3, 3)
+    torch.testing.assert_close(model(S, T), X)
+    # the default translation is the source's vertex mean
+    torch.testing.assert_close(X.mean(0), S.verts.mean(0))
+    # a per-face mask: masked-out faces keep the identity exactly
+    mask = torch.as_tensor(S.V[S.F].mean(1)[:, 0] > 0.5, dtype=torch.float32)
+    _, Jm = model.decode(S, mask[:, None] * z, u)
+    assert torch.equal(Jm[mask == 0], torch.eye(3).expand(int((mask == 0).sum()), 3, 3))
+    torch.testing.assert_close(Jm[mask == 1], J[mask == 1])
+    # batched reconstruction agrees with single calls
+    Xb, _ = model.reconstruct(S, [T, S])
+    torch.testing.assert_close(Xb[0], X, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="per-face code"):
+        model.decode(S, torch.zeros(3, model.config.code_dim))
+    assert model.prepare(S.V, S.F, cache_dir=False) is S  # content cache
+
+
+def test_model_gradients_reach_every_part(finger_model):
+    model, S, T = finger_model
+    model.zero_grad()
+    X, J = model.reconstruct(S, [T], S.component_centroids(T.verts)[None])
+    loss, _ = pandas_loss(X, T.verts[None], J, S.edges, T.face_normals[None], 0.1)
+    loss.backward()
+    for name in ("g.first.weight", "f.features.first.weight", "f.linear.weight", "h.out.weight",
+                 "g.blocks.0.diffusion.diffusion_time"):
+        p = dict(model.named_parameters())[name]
+        assert p.grad is not None and float(p.grad.abs().max()) > 0, name
+
+
+def test_config_validation_and_roundtrip():
+    cfg = PaNDaSConfig.preset("cpu-fast", aggregator="max")
+    assert PaNDaSConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown settings"):
+        PaNDaSConfig.from_dict({**cfg.to_dict(), "colour": 1})
+    with pytest.raises(ValueError, match="aggregator"):
+        PaNDaSConfig(aggregator="sum")
+    with pytest.raises(ValueError, match="width"):
+        PaNDaSConfig(width=0)
+    with pytest.raises(ValueError, match="unknown preset"):
+        PaNDaSConfig.preset("huge")
+
+
+def test_loss_terms_against_references():
+    V, F = finger(1)
+    T = bend(V, 0.8, -0.3)
+    solver = PoissonSolver(V, F)
+    J = torch.as_tensor(solver.jacobians(T))  # exact Jacobians of the map V -> T
+    edges = torch.as_tensor(np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1))
+    nT = torch.as_tensor(face_normals(T, F))
+    torch.testing.assert_close(jacobian_normals(J, edges), nT, atol=1e-10, rtol=0)
+    assert float(normal_cosine_loss(J, edges, nT)) < 1e-12
+    # identity Jacobians against the target: 1 - cos of the angle between source and target normals
+    eye = torch.eye(3, dtype=torch.float64).expand(len(F), 3, 3)
+    ref = np.mean(1 - (face_normals(V, F) * face_normals(T, F)).sum(1))
+    assert float(normal_cosine_loss(eye, edges, nT)) == pytest.approx(ref, rel=1e-12)
+    X = torch.as_tensor(V)[None]
+    Tt = torch.as_tensor(T)[None]
+    assert float(vertex_mse(X, Tt, 2.0)) == pytest.approx(np.mean(((V - T) / 2) ** 2), rel=1e-12)
+    total, parts = pandas_loss(X, Tt, eye[None], edges, nT[None], 0.5, 2.0)
+    assert float(total) == pytest.approx(np.mean(((V - T) / 2) ** 2) + 0.5 * ref, rel=1e-12)
+    diag = np.linalg.norm(T.max(0) - T.min(0))
+    assert float(rms_over_diag(X[0], Tt[0], diag)) == pytest.approx(
+        np.sqrt(((V - T) ** 2).sum(1).mean()) / diag, rel=1e-12)
+    with pytest.raises(ValueError, match="same shape"):
+        vertex_mse(X, Tt[:, :5])
