@@ -92,20 +92,7 @@ def checkpoints(monkeypatch, tmp_path):
     # the module, not the function of the same name that pandas_nb exports
     pretrained_module = importlib.import_module("pandas_nb.pretrained")
     folder = tmp_path / "ckpts"
-    path = save_checkpoint(folder / "hand.pt", random_model())
-    try:
-        model = load_checkpoint(path)
-    except ValueError as err:
-        if "TorchVersion" not in str(err):
-            raise
-        # save_checkpoint (model branch) stores torch.__version__, a TorchVersion object that
-        # torch.load(weights_only=True) refuses; store it as a string until that is fixed there.
-        import torch
-
-        raw = torch.load(path, weights_only=False)
-        raw["torch_version"] = str(raw["torch_version"])
-        torch.save(raw, path)
-        model = load_checkpoint(path)
+    model = load_checkpoint(save_checkpoint(folder / "hand.pt", random_model()))
     monkeypatch.setattr(pretrained_module, "CHECKPOINT_DIR", folder)
     return model, folder
 
