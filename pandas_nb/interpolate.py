@@ -187,7 +187,7 @@ class Interpolator:
                 z = model.code(self.ctx_S, self.ctx_T)
             else:
                 self.ctx_T = None
-                z = torch.as_tensor(np.asarray(_to_numpy(code)), dtype=dtype, device=device)
+                z = torch.as_tensor(_to_numpy(code), dtype=dtype, device=device)
         if not (z.shape == (r,) or z.shape == (m, r)):
             raise ValueError(f"Interpolator: code must have shape ({r},) or ({m}, {r}), got {tuple(z.shape)}")
         if not torch.isfinite(z).all():
@@ -397,10 +397,13 @@ def mix_codes(codes, masks, normalize: bool = False) -> np.ndarray:
     if not np.all(np.isfinite(codes)):
         raise ValueError("codes hold NaN or infinite values")
     k = codes.shape[0]
-    if isinstance(masks, torch.Tensor):
-        masks = _to_numpy(masks)
-    n_faces = np.shape(masks[0])[0] if len(masks) and np.ndim(masks[0]) == 1 else -1
-    M = validate_masks(masks, n_faces, n_masks=k)
+    try:
+        M = _to_numpy(masks)
+    except ValueError as err:  # ragged lists
+        raise ValueError(f"masks must be k masks of the same length m: {err}") from err
+    if M.ndim != 2:
+        raise ValueError(f"masks must have shape (k, m), got {M.shape}")
+    M = validate_masks(M, M.shape[1], n_masks=k)
     out = M.T @ codes
     return out / k if normalize else out
 

@@ -149,6 +149,10 @@ def test_pose_mixing_with_complementary_masks(setup):
     np.testing.assert_allclose(X_sum, X_twice, rtol=0, atol=1e-5)
     with pytest.raises(ValueError, match="one mask per target"):
         ip.mix_poses(model, ctx_S, [ctx_T, ctx_T2], masks[:1])
+    with pytest.raises(ValueError, match="same length"):
+        ip.mix_codes(codes, [M, M[:-1]])
+    with pytest.raises(ValueError, match=r"\(k, m\)"):
+        ip.mix_codes(codes, M)
 
 
 def test_scan_target_is_encoded_on_its_own_mesh(setup):
