@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .mesh import load_mesh
+
 FORMAT = "pandas-nb-dataset"
 VERSION = 1
 MESH_EXTENSIONS = (".obj", ".ply", ".off")
@@ -88,21 +90,6 @@ def write_ply(path, V, F):
         f.write(header.encode("ascii"))
         f.write(V.tobytes())
         f.write(rec.tobytes())
-
-
-def read_mesh(path):
-    """``(V (n,3) float64, F (m,3) int64)`` of an .obj/.ply/.off file, vertex order kept."""
-    import trimesh
-
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in MESH_EXTENSIONS:
-        raise ValueError(f"{path}: unsupported mesh extension {ext!r}; expected one of {MESH_EXTENSIONS}")
-    m = trimesh.load(path, process=False, force="mesh")
-    V = np.asarray(m.vertices, np.float64)
-    F = np.asarray(m.faces, np.int64)
-    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
-        raise ValueError(f"{path}: expected a triangle mesh, got faces of shape {F.shape}")
-    return V, F
 
 
 @dataclass
@@ -224,7 +211,7 @@ class Dataset:
         if "scans" not in self._cache:
             out = []
             for it in self.meta.get("scans", []):
-                V, F = read_mesh(os.path.join(self.path, it["file"]))
+                V, F = load_mesh(os.path.join(self.path, it["file"]), validate=False)
                 out.append(Scan(V, F, int(it["pose_index"]), np.asarray(it["rotation"], float),
                                 np.asarray(it["translation"], float), dict(it)))
             self._cache["scans"] = out
@@ -294,7 +281,7 @@ def _load_mesh_folder(path):
         raise ValueError(f"{path}: no dataset.json and no {MESH_EXTENSIONS} files")
     Vs, F0 = [], None
     for f in files:
-        V, F = read_mesh(os.path.join(path, f))
+        V, F = load_mesh(os.path.join(path, f))
         if F0 is None:
             F0 = F
         elif F.shape != F0.shape or not np.array_equal(F, F0):

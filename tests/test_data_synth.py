@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 import data_synth
 from data_synth.remesh import min_angle_stats, topology_report
+from pandas_nb.metrics import chamfer
 from data_synth.skinning import dual_quaternion_skinning, forward_kinematics, rotation_to_quaternion
 from tests._synth_fixtures import SMALL_FACES
 
@@ -191,11 +192,6 @@ def test_scan_lies_on_posed_surface():
     assert len(clean.V) != len(T.V)
     A = clean.aligned()
     assert not np.allclose(A, clean.V)  # the misalignment was applied and is undone
-
-    def chamfer(X, F, Y, G):
-        a = np.sqrt(igl.point_mesh_squared_distance(X, Y, G)[0]).mean()
-        b = np.sqrt(igl.point_mesh_squared_distance(Y, X, F)[0]).mean()
-        return 0.5 * (a + b)
 
     # both meshes discretise the same surface: at rest their gap is the chord error of the coarser
     # mesh; posing must not increase it (the scan is the same posed surface, not just a similar one)

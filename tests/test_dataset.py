@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import data_synth
-from pandas_nb.dataset import array_fingerprint, load_dataset, read_mesh, save_npz, write_ply
+from pandas_nb.dataset import array_fingerprint, load_dataset, save_npz, write_ply
+from pandas_nb.mesh import load_mesh
 from tests._synth_fixtures import SMALL_FACES
 
 
@@ -82,7 +83,7 @@ def test_read_mesh_roundtrip(tmp_path):
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     write_ply(tmp_path / "t.ply", V, F)
-    V2, F2 = read_mesh(str(tmp_path / "t.ply"))
+    V2, F2 = load_mesh(tmp_path / "t.ply")
     np.testing.assert_array_equal(V2, V)
     np.testing.assert_array_equal(F2, F)
 
