@@ -35,7 +35,47 @@ def default_faces(family):
     return family_spec(family).default_faces
 
 
-def make_template(family, faces=None, identity=None, quality_iterations=8, use_cache=True):
+def _mesh_cache_key(family, faces, identity, quality_iterations):
+    """sha256 of the meshing arguments and of the source of the modules that shape the mesh."""
+    import hashlib
+    import inspect
+
+    from . import implicit, remesh
+
+    h = hashlib.sha256()
+    h.update(repr((family, faces, sorted(identity.items()), quality_iterations)).encode())
+    for mod in (implicit, remesh, families):
+        h.update(inspect.getsource(mod).encode())
+    return h.hexdigest()
+
+
+def _mesh_rest_surface(spec, faces, quality_iterations, cache_dir):
+    if cache_dir is False:
+        return mesh_implicit(spec.sdf, spec.lo, spec.hi, faces, spec.feature_size, quality_iterations)
+    import os
+
+    from pandas_nb.dataset import save_npz
+
+    if cache_dir is None:
+        from pandas_nb.operators import default_cache_dir
+
+        cache_dir = default_cache_dir()
+    path = os.path.join(os.fspath(cache_dir), "data_synth", _mesh_cache_key(spec.family, faces, spec.identity, quality_iterations) + ".npz")
+    if os.path.exists(path):
+        with np.load(path) as z:
+            V, F = z["V"], z["F"]
+        rep = topology_report(V, F)
+        if V.dtype == np.float64 and F.dtype == np.int64 and rep["edge_manifold"] and rep["euler"] == 2 and rep["n_boundary_edges"] == 0:
+            return V, F
+    V, F = mesh_implicit(spec.sdf, spec.lo, spec.hi, faces, spec.feature_size, quality_iterations)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    save_npz(tmp, {"V": V, "F": F})
+    os.replace(tmp, path)  # atomic: concurrent builders never see a partial file
+    return V, F
+
+
+def make_template(family, faces=None, identity=None, quality_iterations=8, use_cache=True, cache_dir=None):
     """Mesh a family's rest shape and attach its skeleton and skinning weights.
 
     The result is cached in memory per ``(family, faces, identity, quality_iterations)`` and is
@@ -48,6 +88,9 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
             ``data_synth.families.IDENTITY_RANGES[family]``; missing keys default to 1.0.
         quality_iterations: rounds of edge flips + tangential relaxation after decimation.
         use_cache: return (and store) the in-memory cached template for these arguments.
+        cache_dir: folder of the on-disk cache of meshed rest surfaces (keyed by a sha256 of the
+            arguments and of the generator's source; re-checked on load). None: ``$PANDAS_NB_CACHE``
+            or ``~/.cache/pandas_nb`` (see :func:`pandas_nb.operators.default_cache_dir`); False: off.
 
     Returns:
         :class:`data_synth.template.Template`.
@@ -63,7 +106,7 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
     key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
     if use_cache and key in _CACHE:
         return _CACHE[key]
-    V, F = mesh_implicit(spec.sdf, spec.lo, spec.hi, int(faces), spec.feature_size, quality_iterations)
+    V, F = _mesh_rest_surface(spec, int(faces), int(quality_iterations), cache_dir)
     if spec.region_weights is not None:
         W = spec.region_weights(V)
     else:

@@ -14,6 +14,7 @@ degrees, translation up to ``max_shift * diag``), which is stored so the scan ca
 
 from __future__ import annotations
 
+import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
@@ -31,6 +32,15 @@ def _cut_holes(V, F, rng, n_holes, radius):
     D = dijkstra(G, directed=False, indices=centres, limit=radius)
     cut = np.isfinite(D).any(0)
     F = F[~cut[F].any(1)]
+    # drop faces at vertices where two hole boundaries meet (keep the surface vertex-manifold)
+    while len(F):
+        bad = ~np.asarray(igl.is_vertex_manifold(F), bool).ravel()
+        used = np.zeros(len(bad), bool)
+        used[F.ravel()] = True  # igl also flags unreferenced vertices
+        nm = np.flatnonzero(bad & used)
+        if len(nm) == 0:
+            break
+        F = F[~np.isin(F, nm).any(1)]
     # keep the largest face-connected piece, drop unreferenced vertices
     A = sp.csr_matrix((np.ones(3 * len(F)), (np.repeat(np.arange(len(F)), 3), F.ravel())), shape=(len(F), len(V)))
     ncomp, lab = connected_components(A @ A.T, directed=False)

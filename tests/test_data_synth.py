@@ -46,11 +46,21 @@ def test_template_surface_default_faces():
         _check_surface(data_synth.make_template(fam), faces)
 
 
-def test_template_deterministic():
-    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
-    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
+def test_template_deterministic_and_disk_cache(tmp_path):
+    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=False)
+    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)
     assert a.V.tobytes() == b.V.tobytes() and a.F.tobytes() == b.F.tobytes()
     assert a.weights.tobytes() == b.weights.tobytes()
+    files = list((tmp_path / "data_synth").glob("*.npz"))
+    assert len(files) == 1
+    c = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)  # from disk
+    assert c.V.tobytes() == a.V.tobytes() and c.weights.tobytes() == a.weights.tobytes()
+    # a corrupt cache entry is detected and rebuilt
+    from pandas_nb.dataset import save_npz
+
+    save_npz(files[0], {"V": a.V, "F": a.F[:-1]})
+    d = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)
+    assert d.F.tobytes() == a.F.tobytes()
 
 
 def test_weights_and_labels(tmpl):
