@@ -48,7 +48,8 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
     Shape 0 is the rest pose (the source); shapes 1..n-1 are random poses
     (:func:`data_synth.sample_poses`). Also written: every named motion with ``frames`` frames,
     partial poses of the first ``n_partial_targets`` test poses for the family's
-    :data:`PARTIAL_GROUPS`, and ``n_scans`` scans of test poses (:func:`data_synth.scan`).
+    :data:`PARTIAL_GROUPS`, and scans (:func:`data_synth.scan`) of the first ``n_scans`` test
+    poses (fewer when the test split is smaller).
     Everything is a function of ``(family, n, seed, faces, frames, n_scans, identity)``: same
     arguments, same bytes.
 

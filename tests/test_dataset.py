@@ -40,6 +40,14 @@ def test_load_generated_dataset(hand_ds):
     assert len(d.partials) == 3 and d.partials[0]["V"].shape == (len(T.V), 3)
     assert len(d.scans) == 1 and d.scans[0].pose_index in set(d.split("test").tolist())
     assert len(d.fingerprint) == 64
+    np.testing.assert_array_equal(d.part_mask(["index_1", 2]), np.isin(T.labels, [T.part_names.index("index_1"), 2]))
+    with pytest.raises(ValueError, match="unknown part"):
+        d.part_mask("tail")
+    # partial poses: stored rows are the generator's partial poses of the stored target
+    p0 = d.partials[0]
+    q, X, m = data_synth.partial_pose(T, d.params[p0["pose_index"]], p0["parts"])
+    np.testing.assert_allclose(p0["V"], X, atol=1e-5)
+    np.testing.assert_allclose(p0["mask"], m, atol=1e-6)
     with pytest.raises(ValueError, match="unknown split"):
         d.split("holdout")
 
