@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 import data_synth
 from data_synth.remesh import min_angle_stats, topology_report
+from pandas_nb.metrics import chamfer
 from data_synth.skinning import dual_quaternion_skinning, forward_kinematics, rotation_to_quaternion
 from tests._synth_fixtures import SMALL_FACES
 
@@ -45,11 +46,21 @@ def test_template_surface_default_faces():
         _check_surface(data_synth.make_template(fam), faces)
 
 
-def test_template_deterministic():
-    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
-    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False)
+def test_template_deterministic_and_disk_cache(tmp_path):
+    a = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=False)
+    b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)
     assert a.V.tobytes() == b.V.tobytes() and a.F.tobytes() == b.F.tobytes()
     assert a.weights.tobytes() == b.weights.tobytes()
+    files = list((tmp_path / "data_synth").glob("*.npz"))
+    assert len(files) == 1
+    c = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)  # from disk
+    assert c.V.tobytes() == a.V.tobytes() and c.weights.tobytes() == a.weights.tobytes()
+    # a corrupt cache entry is detected and rebuilt
+    from pandas_nb.dataset import save_npz
+
+    save_npz(files[0], {"V": a.V, "F": a.F[:-1]})
+    d = data_synth.make_template("hand", faces=SMALL_FACES["hand"], use_cache=False, cache_dir=tmp_path)
+    assert d.F.tobytes() == a.F.tobytes()
 
 
 def test_weights_and_labels(tmpl):
@@ -192,11 +203,6 @@ def test_scan_lies_on_posed_surface():
     A = clean.aligned()
     assert not np.allclose(A, clean.V)  # the misalignment was applied and is undone
 
-    def chamfer(X, F, Y, G):
-        a = np.sqrt(igl.point_mesh_squared_distance(X, Y, G)[0]).mean()
-        b = np.sqrt(igl.point_mesh_squared_distance(Y, X, F)[0]).mean()
-        return 0.5 * (a + b)
-
     # both meshes discretise the same surface: at rest their gap is the chord error of the coarser
     # mesh; posing must not increase it (the scan is the same posed surface, not just a similar one)
     S = data_synth.make_template("hand", faces=2 * len(T.F))
@@ -269,3 +275,27 @@ def test_cli_same_seed_same_bytes(tmp_path):
     assert a["shapes.npz"] != c["shapes.npz"]
     r = _cli("make", "--family", "hand", "--n", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "n must be >= 3" in r.stderr
+
+
+def test_with_identity_keeps_connectivity(tmp_path):
+    T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    idn = {"scale": 1.08, "finger_length": 1.1, "finger_width": 1.06, "palm_width": 0.94}
+    U = data_synth.with_identity(T, idn)
+    np.testing.assert_array_equal(U.F, T.F)
+    assert np.abs(U.sdf(U.V)).max() < 1e-6  # on the new identity's surface
+    R = data_synth.make_template("hand", faces=SMALL_FACES["hand"], identity=idn)  # meshed from scratch
+    np.testing.assert_allclose(np.ptp(U.V, axis=0), np.ptp(R.V, axis=0), rtol=0.03)
+    assert min_angle_stats(U.V, U.F)["p1"] > 25
+    assert (U.labels == T.labels).mean() > 0.95
+    data_synth.make_dataset("hand", 8, 2, str(tmp_path), faces=SMALL_FACES["hand"], frames=2, n_scans=0,
+                            identities=3, progress=False)
+    from pandas_nb.dataset import load_dataset
+
+    d = load_dataset(tmp_path)
+    with np.load(tmp_path / "shapes.npz") as z:
+        ident, index = z["identity"], z["identity_index"]
+    assert ident.shape == (8, 4) and index[0] == 0
+    names = d.meta["generator"]["identity_names"]
+    for i in range(1, 8):
+        Ui = data_synth.with_identity(T, dict(zip(names, ident[i].astype(float))))
+        np.testing.assert_allclose(d.V[i], Ui.pose(d.params[i]), atol=1e-4)

@@ -1,0 +1,164 @@
+"""Command line and shipped-checkpoint names."""
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+from pandas_nb import cli
+from pandas_nb.pretrained import SHIPPED, available, pretrained, resolve_checkpoint
+
+
+def test_pretrained_names(tmp_path):
+    (tmp_path / "hand.pt").write_bytes(b"x")
+    (tmp_path / "mine.pt").write_bytes(b"y")
+    assert available(tmp_path) == sorted(set(SHIPPED) | {"mine"})
+    assert pretrained("hand", tmp_path) == tmp_path / "hand.pt"
+    assert pretrained("mine", tmp_path) == tmp_path / "mine.pt"
+    with pytest.raises(ValueError, match="unknown checkpoint 'cat'; available: body, face, hand, mine"):
+        pretrained("cat", tmp_path)
+    with pytest.raises(FileNotFoundError, match="'body' is known but .*body.pt is missing"):
+        pretrained("body", tmp_path)
+    with pytest.raises(ValueError, match="bare name"):
+        pretrained("../hand", tmp_path)
+
+
+def test_package_level_pretrained_is_the_function():
+    import pandas_nb
+
+    assert pandas_nb.pretrained is pretrained
+
+
+def test_resolve_checkpoint(tmp_path):
+    f = tmp_path / "model.pt"
+    f.write_bytes(b"x")
+    assert resolve_checkpoint(f) == f
+    assert resolve_checkpoint(str(f)) == f
+    (tmp_path / "face.pt").write_bytes(b"x")
+    assert resolve_checkpoint("face", tmp_path) == tmp_path / "face.pt"
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        resolve_checkpoint(tmp_path / "nope.pt")
+    with pytest.raises(ValueError, match="unknown checkpoint"):
+        resolve_checkpoint("nope", tmp_path)
+
+
+def test_frame_names_sort_by_time():
+    for k in (2, 10, 1001):
+        names = cli.frame_names(k)
+        assert len(set(names)) == k and sorted(names) == names
+
+
+def test_help_lists_commands():
+    out = subprocess.run([sys.executable, "-m", "pandas_nb", "--help"], capture_output=True, text=True, check=True)
+    assert "interpolate" in out.stdout and "train" in out.stdout
+
+
+def test_train_is_delegated(monkeypatch):
+    import types
+
+    seen = []
+    fake = types.ModuleType("pandas_nb.train")
+    fake.cli_main = lambda argv: seen.append(list(argv)) or 0
+    monkeypatch.setitem(sys.modules, "pandas_nb.train", fake)
+    assert cli.main(["train", "--data", "D", "--out", "C.pt", "--steps", "3"]) == 0
+    assert seen == [["--data", "D", "--out", "C.pt", "--steps", "3"]]
+
+
+def test_interpolate_input_errors(tmp_path, capsys):
+    from pandas_nb.mesh import save_mesh
+    from pandas_nb.operators import icosphere
+
+    V, F = icosphere(1)
+    save_mesh(tmp_path / "s.obj", V, F)
+    base = ["interpolate", "--ckpt", str(tmp_path / "missing.pt"), "--source", str(tmp_path / "s.obj"),
+            "--target", str(tmp_path / "s.obj"), "--out", str(tmp_path / "out")]
+    assert cli.main(base + ["--frames", "1"]) == 2
+    assert "--frames must be >= 2" in capsys.readouterr().err
+    assert cli.main(base + ["--frames", "3"]) == 2
+    assert "missing.pt does not exist" in capsys.readouterr().err
+    assert cli.main(base[:2] + ["nosuchname"] + base[3:] + ["--frames", "3"]) == 2
+    assert "unknown checkpoint 'nosuchname'; available:" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture()
+def checkpoints(monkeypatch, tmp_path):
+    """A random tiny model saved with :func:`pandas_nb.train.save_checkpoint` as the shipped
+    checkpoint ``hand`` of a temporary checkpoint folder."""
+    from pandas_nb.train import load_checkpoint, save_checkpoint
+    from tests._interp_fixtures import random_model
+
+    # the module, not the function of the same name that pandas_nb exports
+    pretrained_module = importlib.import_module("pandas_nb.pretrained")
+    folder = tmp_path / "ckpts"
+    model = load_checkpoint(save_checkpoint(folder / "hand.pt", random_model()))
+    monkeypatch.setattr(pretrained_module, "CHECKPOINT_DIR", folder)
+    return model, folder
+
+
+def test_interpolate_command_writes_sorted_frames(tmp_path, capsys, checkpoints):
+    import json
+
+    import numpy as np
+
+    from pandas_nb.interpolate import Interpolator
+    from pandas_nb.masks import mask_from_vertices
+    from pandas_nb.mesh import load_mesh, save_mesh
+    from tests._interp_fixtures import deform, sphere
+
+    model, folder = checkpoints
+    V, F = sphere(2)
+    save_mesh(tmp_path / "S.obj", V, F)
+    save_mesh(tmp_path / "T.obj", deform(V, 0), F)
+    mask = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 2] > 0))
+    np.save(tmp_path / "mask.npy", mask)
+    out = tmp_path / "frames"
+    argv = ["interpolate", "--ckpt", "hand", "--source", str(tmp_path / "S.obj"), "--target",
+            str(tmp_path / "T.obj"), "--mask", str(tmp_path / "mask.npy"), "--frames", "5", "--out", str(out)]
+    assert cli.main(argv) == 0
+    assert "hand.pt" in json.loads((out / "frames.json").read_text())["ckpt"]
+    files = sorted(out.glob("*.obj"))
+    assert [f.name for f in files] == [f"frame_00{i}.obj" for i in range(5)]
+    meta = json.loads((out / "frames.json").read_text())
+    assert meta["t"] == [0.0, 0.25, 0.5, 0.75, 1.0] and meta["files"] == [f.name for f in files]
+    assert meta["target_connectivity"] == "same as source"
+    first, F0 = load_mesh(files[0])
+    np.testing.assert_array_equal(F0, F)
+    np.testing.assert_allclose(first, V, rtol=0, atol=1e-8)  # .obj keeps 9 significant digits
+    V_file, _ = load_mesh(tmp_path / "S.obj")
+    interp = Interpolator(model, (V_file, F), (load_mesh(tmp_path / "T.obj")[0], F), mask=mask)
+    for f, t in zip(files, meta["t"]):
+        np.testing.assert_allclose(load_mesh(f)[0], interp.frame(t), rtol=0, atol=1e-8)
+    assert np.abs(load_mesh(files[-1])[0] - V).max() > 1e-3
+
+    # a mask of the wrong length: exit status 2 and a message naming the problem
+    np.save(tmp_path / "bad.npy", np.ones(len(F) + 1))
+    bad = argv[:]
+    bad[bad.index(str(tmp_path / "mask.npy"))] = str(tmp_path / "bad.npy")
+    assert cli.main(bad) == 2
+    err = capsys.readouterr().err
+    assert f"has {len(F) + 1} values; the source mesh has {len(F)} faces and {len(V)} vertices" in err
+
+
+def test_interpolate_command_with_a_scan_target(tmp_path, checkpoints):
+    import json
+
+    import numpy as np
+
+    from pandas_nb.mesh import load_mesh, save_mesh
+    from tests._interp_fixtures import deform, sphere
+
+    V, F = sphere(2)
+    Vs, Fs = sphere(3)
+    save_mesh(tmp_path / "S.ply", V, F)
+    save_mesh(tmp_path / "scan.obj", deform(Vs, 1), Fs)
+    out = tmp_path / "o"
+    argv = ["interpolate", "--ckpt", str(checkpoints[1] / "hand.pt"), "--source", str(tmp_path / "S.ply"), "--target",
+            str(tmp_path / "scan.obj"), "--frames", "3", "--out", str(out), "--format", "off"]
+    assert cli.main(argv) == 0
+    files = sorted(out.glob("*.off"))
+    assert len(files) == 3
+    assert json.loads((out / "frames.json").read_text())["target_connectivity"].startswith("different")
+    X, F1 = load_mesh(files[1])
+    assert X.shape == V.shape and np.array_equal(F1, F)
