@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from pandas_nb.operators import icosphere
-from pandas_nb.viz import (CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, face_mask,
-                           falloff_mask, part_mask, pca, plot, plot_row, render, render_row)
+from pandas_nb import masks
+from pandas_nb.viz import (CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, part_mask, pca,
+                           plot, plot_row, render, render_row)
 from pandas_nb.viz.camera import fit_camera, project
 from pandas_nb.viz.colors import resolve_colors, scalars_to_rgb
 from pandas_nb.viz.mask import GeodesicDistance
@@ -133,25 +134,15 @@ def test_linked_cameras_share_camera(sphere):
 
 
 # ---------------------------------------------------------------------------- masks
-def test_part_and_face_masks():
+def test_part_mask():
     labels = np.array([0, 0, 1, 2, 1])
     assert part_mask(labels, [1]).tolist() == [0, 0, 1, 0, 1]
     assert part_mask(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
     F = np.array([[0, 1, 2], [2, 3, 4]])
-    assert np.allclose(face_mask(F, part_mask(labels, [1])), [1 / 3, 2 / 3])
+    assert np.allclose(masks.vertex_to_face_mask(F, part_mask(labels, [1])),
+                       masks.mask_from_parts(F, labels, [1]))
     with pytest.raises(ValueError, match="integer"):
         part_mask(labels.astype(float), [1])
-
-
-def test_falloff_monotone_and_limits():
-    d = np.linspace(0, 3, 301)
-    m = falloff_mask(d, radius=1.0, falloff=1.0)
-    assert np.all(np.diff(m) <= 1e-15) and m[0] == 1 and m[-1] == 0
-    assert np.all(m[d <= 1.0] == 1) and np.all(m[d >= 2.0] == 0)
-    assert 0 < m[150] < 1 and np.isclose(falloff_mask(np.array([1.5]), 1.0, 1.0)[0], 0.5)
-    assert np.array_equal(falloff_mask(d, 1.0, 0.0), (d <= 1.0).astype(float))
-    with pytest.raises(ValueError, match=">= 0"):
-        falloff_mask(d, -1.0)
 
 
 def test_geodesic_ball_matches_exact_and_sphere(sphere):
@@ -164,9 +155,11 @@ def test_geodesic_ball_matches_exact_and_sphere(sphere):
     assert np.abs(exact - great_circle).max() < 0.02
     assert np.abs(heat - exact).max() < 0.1 * np.pi
     r = 0.8
-    ball_heat, ball_exact = falloff_mask(heat, r), falloff_mask(exact, r)
+    ball_heat, ball_exact = masks.falloff_weights(heat, r), masks.falloff_weights(exact, r)
     assert np.mean(ball_heat != ball_exact) < 0.05
     assert np.allclose(GeodesicDistance(V, F, "exact")(0), exact)
+    # the cached, precomputed field is the library's geodesic distance
+    assert np.allclose(heat, masks.geodesic_distance(V, F, 0, method="heat"))
 
 
 def test_mask_editor_maths_and_save(tmp_path, sphere):
@@ -179,14 +172,20 @@ def test_mask_editor_maths_and_save(tmp_path, sphere):
     ed.on_change(lambda e: seen.append(e.mask_faces.mean()))
     ed.part_boxes[2].value = True
     assert np.array_equal(ed.mask_vertices, (labels == 2).astype(float))
+    assert np.allclose(ed.mask_faces, masks.mask_from_parts(F, labels, "top", ["low", "mid", "top"]))
     ed.select_parts([])
     ed.set_center(5)
     ref = (ed.geodesic(5) <= 0.5).astype(float)
     assert np.array_equal(ed.mask_vertices, ref)
     assert np.allclose(ed.mask_faces, ref[F].mean(1))
+    assert np.allclose(ed.mask_faces, masks.geodesic_ball_mask(V, F, 5, 0.5))
     n_binary = ed.mask_vertices.sum()
     ed.falloff_slider.value = 0.3
     assert ed.mask_vertices.sum() > n_binary and ed.mask_vertices.max() == 1.0
+    assert np.allclose(ed.mask_faces, masks.geodesic_ball_mask(V, F, 5, 0.5, falloff=0.3))
+    # falloff is monotone: along increasing distance the mask never increases
+    order = np.argsort(ed.geodesic(5))
+    assert np.all(np.diff(ed.mask_vertices[order]) <= 1e-15)
     assert len(seen) >= 3
     # shown as colour: masked vertices are red-ish
     rgb = ed.viewer.color_attribute.array
@@ -195,6 +194,7 @@ def test_mask_editor_maths_and_save(tmp_path, sphere):
     loaded = np.load(path)
     assert loaded.shape == (len(F),) and loaded.dtype == np.float32
     assert np.allclose(loaded, ed.mask_faces, atol=1e-7)
+    assert np.allclose(masks.load_mask(path, F, len(V)), ed.mask_faces, atol=1e-7)   # what the CLI reads
     with pytest.raises(ValueError, match=".npy"):
         ed.save(tmp_path / "mask.txt")
     with pytest.raises(ValueError, match="unknown part"):

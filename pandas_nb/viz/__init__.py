@@ -8,11 +8,11 @@
 - :mod:`pandas_nb.viz.static`: ``render`` / ``render_row`` -> PNG bytes.
 """
 from .explorer import CodeExplorer, pca
-from .mask import MaskEditor, falloff_mask, face_mask, part_mask
+from .mask import GeodesicDistance, MaskEditor, part_mask
 from .mixer import PoseMixer
 from .player import InterpolationPlayer
 from .static import render, render_row
 from .viewer import Row, Viewer, plot, plot_row
 
 __all__ = ["plot", "plot_row", "Viewer", "Row", "render", "render_row", "InterpolationPlayer",
-           "MaskEditor", "PoseMixer", "CodeExplorer", "pca", "part_mask", "falloff_mask", "face_mask"]
+           "MaskEditor", "GeodesicDistance", "PoseMixer", "CodeExplorer", "pca", "part_mask"]

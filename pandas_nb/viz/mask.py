@@ -1,62 +1,40 @@
-"""Masks for localized control: parts by label, a geodesic ball with soft falloff, and the
-interactive :class:`MaskEditor`.
+"""The interactive :class:`MaskEditor`: parts by checkbox, a geodesic ball by double-clicking a
+point, a soft falloff, shown as colour on the mesh.
 
-A mask is per vertex in [0, 1]; the model takes it per face (mean of the face's three vertices),
-which is also what ``python -m pandas_nb interpolate --mask MASK.npy`` reads.
+The maths is :mod:`pandas_nb.masks` (one definition in the package): the ball's weights are
+:func:`pandas_nb.masks.falloff_weights` of the geodesic distance (smoothstep profile),
 
-Ball with soft falloff, for geodesic distance d from a picked vertex, radius r and falloff width w:
+    m(d) = 1 for d <= r,   1 - smoothstep((d - r) / w) for r < d < r + w,   0 for d >= r + w,
 
-    m(d) = 1                              for d <= r
-    m(d) = 1 - smoothstep((d - r) / w)    for r < d < r + w,   smoothstep(x) = 3x^2 - 2x^3
-    m(d) = 0                              for d >= r + w
-
-(w = 0 gives the binary ball of the paper). The edited mask is the union (pointwise max) of the
-selected parts and the ball.
+(w = 0 gives the binary ball of the paper), the per-face mask is
+:func:`pandas_nb.masks.vertex_to_face_mask` with the ``"mean"`` rule, which is also what
+``python -m pandas_nb interpolate --mask MASK.npy`` reads back (:func:`pandas_nb.masks.load_mask`).
+The edited vertex mask is the union (pointwise max) of the selected parts and the ball. What this
+module adds is the *precompute, then solve* split a slider needs: :class:`GeodesicDistance`
+factors the heat method once per mesh and caches one distance field per picked vertex.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..masks import falloff_weights, vertex_to_face_mask
 from .viewer import check_mesh
 
 
 def part_mask(labels, selected):
-    """(n,) float64 mask: 1 on vertices whose label is in ``selected``, else 0.
+    """(n,) float64 per-vertex mask: 1 on vertices whose label is in ``selected``, else 0.
 
     Args:
         labels: (n,) integer part label per vertex.
         selected: iterable of part ids (ints).
+
+    >>> part_mask(np.array([0, 2, 1, 2]), [2]).tolist()
+    [0.0, 1.0, 0.0, 1.0]
     """
     labels = np.asarray(labels)
     if labels.ndim != 1 or labels.dtype.kind not in "iu":
         raise ValueError(f"labels must be a 1-D integer array, got shape {labels.shape} dtype {labels.dtype}")
     return np.isin(labels, np.asarray(list(selected), dtype=np.int64)).astype(np.float64)
-
-
-def falloff_mask(distance, radius, falloff=0.0):
-    """(n,) float64 ball mask from distances (formula in the module docstring).
-
-    Args:
-        distance: (n,) non-negative distances (e.g. geodesic from the ball's centre).
-        radius: r >= 0.
-        falloff: w >= 0, width of the smooth transition outside the radius.
-
-    >>> falloff_mask(np.array([0.0, 1.0, 1.5, 2.0]), radius=1.0, falloff=1.0).tolist()
-    [1.0, 1.0, 0.5, 0.0]
-    """
-    d = np.asarray(distance, dtype=np.float64)
-    if radius < 0 or falloff < 0:
-        raise ValueError(f"radius and falloff must be >= 0, got {radius} and {falloff}")
-    if falloff == 0:
-        return (d <= radius).astype(np.float64)
-    x = np.clip((d - radius) / falloff, 0.0, 1.0)
-    return 1.0 - (3 * x**2 - 2 * x**3)
-
-
-def face_mask(F, mask_vertices):
-    """(m,) per-face mask: mean of the face's three vertex values."""
-    F = np.asarray(F)
-    return np.asarray(mask_vertices, dtype=np.float64)[F].mean(axis=1)
 
 
 class GeodesicDistance:
@@ -164,7 +142,9 @@ class MaskEditor:
                            for name in self.part_names]
         self.ball_box = W.Checkbox(value=True, description="ball (double-click the mesh)", indent=False)
         r0 = 0.15 * diag if radius is None else float(radius)
-        self.radius_slider = W.FloatSlider(value=r0, min=0.0, max=round(0.6 * diag, 6),
+        if not r0 > 0:
+            raise ValueError(f"radius must be > 0, got {r0}")
+        self.radius_slider = W.FloatSlider(value=r0, min=round(diag / 200, 6), max=round(0.6 * diag, 6),
                                            step=round(diag / 200, 6), description="radius",
                                            continuous_update=True, readout_format=".3f")
         self.falloff_slider = W.FloatSlider(value=float(falloff), min=0.0, max=round(0.4 * diag, 6),
@@ -197,11 +177,11 @@ class MaskEditor:
         if self.labels is not None and self.selected_parts:
             m = part_mask(self.labels, self.selected_parts)
         if self.ball_box.value and self.center is not None:
-            ball = falloff_mask(self.geodesic(self.center), self.radius_slider.value,
-                                self.falloff_slider.value)
+            ball = falloff_weights(self.geodesic(self.center), self.radius_slider.value,
+                                   self.falloff_slider.value, profile="smoothstep")
             m = np.maximum(m, ball)
         self.mask_vertices = m
-        self.mask_faces = face_mask(self.F, m)
+        self.mask_faces = vertex_to_face_mask(self.F, m, rule="mean")
         self.viewer.update(colors=mask_colors(m))
         centre = "none" if self.center is None else f"vertex {self.center}"
         self.status.value = (f"ball centre: {centre}; mask covers {100 * self.mask_faces.mean():.1f}% "
