@@ -11,6 +11,7 @@ For a data_synth hand at about 5k and 20k faces (target: the last pose of the "f
 - slider step (decode): ``player.t_slider.value = t`` on an InterpolationPlayer with a decoder
   and an empty cache: slider callback, decode, buffer update.
 - playback (precomputed frames): the same slider step on a player given ``frames (K, n, 3)``.
+- static PNG: ``viz.render`` of one frame (matplotlib, 400 x 400 px), median of 3.
 
 Medians (and 90th percentiles) over ``--steps`` steps, milliseconds. Usage::
 
@@ -60,8 +61,9 @@ def bench(faces, steps):
     playback = _times(lambda k: setattr(played.play, "value", (k + 1) % K), steps)
     player.close()
     played.close()
+    static = _times(lambda k: viz.render(frames[k], F, hand.labels, cmap="tab20"), 3)
     return {"faces": len(F), "vertices": len(V), "precompute": precompute, "decode": decode,
-            "update": update, "step": step, "playback": playback}
+            "update": update, "step": step, "playback": playback, "static": static}
 
 
 def main(argv=None):
@@ -79,10 +81,10 @@ def main(argv=None):
     print(f"median (p90) ms over {a.steps} steps; decode = Jacobian interpolation + Poisson solve "
           "(no network); precompute = polar factors + Poisson factorisation, once")
     print(f"{'faces':>6} {'verts':>6} {'precompute':>10}  {'decode':>16}  {'buffer update':>16}  "
-          f"{'slider step':>16}  {'playback':>16}")
+          f"{'slider step':>16}  {'playback':>16}  {'static PNG':>10}")
     for r in rows:
         print(f"{r['faces']:6d} {r['vertices']:6d} {r['precompute']:10.1f}  {fmt(r['decode'])}  "
-              f"{fmt(r['update'])}  {fmt(r['step'])}  {fmt(r['playback'])}")
+              f"{fmt(r['update'])}  {fmt(r['step'])}  {fmt(r['playback'])}  {np.median(r['static']):10.0f}")
     print("slider step = slider callback + decode + buffer update (cold cache); "
           "playback = step through precomputed frames (buffer update only)")
 

@@ -234,6 +234,11 @@ def test_player_frames_and_decoder(sphere):
     q = InterpolationPlayer(V, F, decode=decode, n_steps=11, lookahead=2)
     q.t_slider.value = 0.3
     assert np.allclose(q.viewer.position_attribute.array, V * 1.3, atol=1e-6)
+    # decoded ahead in the playing direction: frames 4 and 5 are queued or done
+    for fut in list(q._futures.values()):
+        fut.result(timeout=10)
+    assert {4, 5} <= set(q._cache) | set(q._futures)
+    assert np.isclose(q.t_slider.value, 0.3) and q.play.value == 3
     q.precompute(progress=False)
     assert q.n_cached == 11 and len(calls) == len(set(calls)) == 11   # each t decoded once
     q.close()
