@@ -186,10 +186,12 @@ def _pixels(png):
 
 
 def drawn_fraction(img):
-    """Fraction of pixels that differ from the background (the colour of the corners)."""
-    corners = np.stack([img[0, 0], img[0, -1], img[-1, 0], img[-1, -1]])
-    bg = np.median(corners, axis=0)
-    return float(np.mean(np.abs(img - bg).max(axis=2) > 12))
+    """Fraction of pixels that differ from the background: the most frequent colour, after a
+    2-pixel margin (the element's border rows) is cut off."""
+    core = img[2:-2, 2:-2]
+    colours, counts = np.unique(core.reshape(-1, 3), axis=0, return_counts=True)
+    bg = colours[np.argmax(counts)]
+    return float(np.mean(np.abs(core - bg).max(axis=2) > 12))
 
 
 def changed_fraction(a, b):
@@ -331,7 +333,8 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
             Image.fromarray(img.astype(np.uint8)).save(ARTIFACTS / f"{name}_view{i}.png")
             frac = drawn_fraction(img)
             report["drawn"].append(round(frac, 4))
-            assert frac > DRAWN_FRACTION, f"3D view {i} draws only {100 * frac:.1f}% non-background pixels"
+            assert DRAWN_FRACTION < frac < 0.9, \
+                f"3D view {i}: {100 * frac:.1f}% non-background pixels (a mesh on a plain background expected)"
 
         # drag every slider handle
         handles = page.locator(".noUi-handle >> visible=true")
