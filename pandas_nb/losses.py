@@ -10,6 +10,12 @@ on raw coordinates). ``n_j(J)`` is the normal of face ``j`` after the deformatio
 describes; it does not depend on the Poisson solve, so the normal term reaches the generator
 directly.
 
+Optional Jacobian term (not in the paper; NJF uses one): ``lambda_j * mean_j ||(J_j - J_j(T)) P_j||_F^2 / 9``
+with ``J(T)`` the exact Jacobians of the map S -> T and ``P_j = I - n_j n_j^T`` the projector on
+the tangent plane of source face j (only the tangent action of J changes the Poisson solution; the
+identity at zero code and ``J(T)`` agree there). It is a per-face, well-conditioned signal that
+speeds up training a lot; ``lambda_j = 0`` gives the paper's loss.
+
 Translation: the Poisson solve fixes each connected component's vertex mean; training passes the
 target's component means (:meth:`pandas_nb.nn.model.MeshContext.component_centroids`), so the loss
 and :func:`rms_over_diag` measure the shape, not a global offset.
@@ -19,7 +25,8 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["vertex_mse", "jacobian_normals", "normal_cosine_loss", "pandas_loss", "rms_over_diag"]
+__all__ = ["vertex_mse", "jacobian_normals", "normal_cosine_loss", "tangent_jacobian_mse", "pandas_loss",
+           "rms_over_diag"]
 
 
 def vertex_mse(X: torch.Tensor, T: torch.Tensor, scale: float = 1.0) -> torch.Tensor:
@@ -47,17 +54,40 @@ def normal_cosine_loss(J: torch.Tensor, edges: torch.Tensor, target_normals: tor
     return (1.0 - (n * target_normals.to(n.dtype)).sum(-1)).mean()
 
 
-def pandas_loss(X, T, J, edges, target_normals, lambda_n: float, scale: float = 1.0):
-    """Total loss and its parts: ``(loss, {"mse": ..., "normal": ...})`` (see the module docstring).
+def tangent_jacobian_mse(J: torch.Tensor, J_target: torch.Tensor, source_normals: torch.Tensor) -> torch.Tensor:
+    """``mean ||(J - J_target) P||_F^2 / 9`` with ``P = I - n n^T`` per source face.
+
+    J, J_target: (..., m, 3, 3); source_normals: (m, 3) unit normals of the source faces.
+    """
+    if J.shape != J_target.shape:
+        raise ValueError(f"tangent_jacobian_mse: shapes differ: {tuple(J.shape)} vs {tuple(J_target.shape)}")
+    n = source_normals.to(J.dtype)
+    D = J - J_target.to(J.dtype)
+    DP = D - (D @ n[:, :, None]) * n[:, None, :]  # D (I - n n^T)
+    return (DP**2).mean()
+
+
+def pandas_loss(X, T, J, edges, target_normals, lambda_n: float, scale: float = 1.0,
+                lambda_j: float = 0.0, J_target=None, source_normals=None):
+    """Total loss and its parts: ``(loss, {"mse", "normal", "jacobian"})`` (see the module docstring).
 
     Args:
         X, T: (B, n, 3) predicted and target vertices. J: (B, m, 3, 3) predicted Jacobians.
         edges: (m, 2, 3) source edges. target_normals: (B, m, 3). lambda_n: normal weight.
         scale: length unit of the vertex term.
+        lambda_j: weight of the optional Jacobian term; it needs ``J_target (B, m, 3, 3)`` and
+            ``source_normals (m, 3)``.
     """
     mse = vertex_mse(X, T.to(X.dtype), scale)
     normal = normal_cosine_loss(J, edges, target_normals)
-    return mse + lambda_n * normal.to(mse.dtype), {"mse": mse.detach(), "normal": normal.detach()}
+    total = mse + lambda_n * normal.to(mse.dtype)
+    jac = torch.zeros((), dtype=mse.dtype, device=mse.device)
+    if lambda_j > 0:
+        if J_target is None or source_normals is None:
+            raise ValueError("pandas_loss: lambda_j > 0 needs J_target and source_normals")
+        jac = tangent_jacobian_mse(J, J_target, source_normals)
+        total = total + lambda_j * jac.to(mse.dtype)
+    return total, {"mse": mse.detach(), "normal": normal.detach(), "jacobian": jac.detach()}
 
 
 def rms_over_diag(X: torch.Tensor, T: torch.Tensor, diag: float) -> torch.Tensor:

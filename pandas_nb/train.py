@@ -166,7 +166,7 @@ def _step_generator(seed: int, rank: int, step: int) -> torch.Generator:
 
 
 class _ReconstructionLoss(nn.Module):
-    """``forward(ctx_S, ctx_Ts, targets (B,n,3), centroids (B,C,3), normals (B,m,3)) -> (loss, parts)``.
+    """``forward(ctx_S, ctx_Ts, targets (B,n,3), centroids (B,C,3), normals (B,m,3), J_target) -> (loss, parts)``.
 
     A module so that DistributedDataParallel can wrap it (its forward is what DDP hooks)."""
 
@@ -174,10 +174,11 @@ class _ReconstructionLoss(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, ctx_S, ctx_Ts, targets, centroids, normals):
+    def forward(self, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None):
         X, J = self.model.reconstruct(ctx_S, ctx_Ts, centroids)
         cfg = self.model.config
-        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.lambda_n, cfg.coord_scale)
+        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.lambda_n, cfg.coord_scale,
+                           cfg.lambda_j, J_target, ctx_S.face_normals)
 
 
 class _Bank:
@@ -192,14 +193,22 @@ class _Bank:
         todo = [int(i) for i in dict.fromkeys(int(i) for i in indices)]
         for i in tqdm(todo, desc="operators", disable=not progress, leave=False):
             self.ctx[i] = model.prepare(ds.V[i], ds.F, cache_dir=cache_dir)
-        self._centroids = {}
+        self._jac: dict = {}
 
-    def batch(self, idx):
+    def jacobians(self, i: int) -> torch.Tensor:
+        """(m, 3, 3) exact Jacobians of the map source -> pose ``i`` (model dtype), computed once."""
+        if i not in self._jac:
+            J = self.source.solver.jacobians(self.ctx[i].V)
+            self._jac[i] = torch.as_tensor(J, dtype=self.source.face_areas.dtype, device=self.source.verts.device)
+        return self._jac[i]
+
+    def batch(self, idx, with_jacobians: bool = False):
         ctxs = [self.ctx[int(i)] for i in idx]
         targets = torch.stack([c.verts for c in ctxs])
         normals = torch.stack([c.face_normals for c in ctxs])
         centroids = self.source.component_centroids(targets)
-        return ctxs, targets, centroids, normals
+        J = torch.stack([self.jacobians(int(i)) for i in idx]) if with_jacobians else None
+        return ctxs, targets, centroids, normals, J
 
 
 @torch.no_grad()
@@ -222,7 +231,7 @@ def evaluate_reconstruction(model: PaNDaS, data, indices, batch_size: int = 8, p
     rms, sq = [], []
     for a in range(0, len(indices), batch_size):
         idx = indices[a:a + batch_size]
-        ctxs, targets, centroids, _ = bank.batch(idx)
+        ctxs, targets, centroids, _, _ = bank.batch(idx)
         X, _ = model.reconstruct(bank.source, ctxs, centroids)
         diag = torch.tensor([c.bbox_diagonal for c in ctxs], dtype=X.dtype, device=X.device)
         rms.append(((X - targets) ** 2).sum(-1).mean(-1).sqrt() / diag)
@@ -370,7 +379,9 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
     if len(train_idx) == 0:
         raise ValueError("train: the dataset has an empty 'train' split")
 
-    start, curves, opt_state = 0, {"step": [], "loss": [], "mse": [], "normal": [], "lr": [], "val_step": [], "val_rms_over_diag": []}, None
+    start, opt_state = 0, None
+    curves = {"step": [], "loss": [], "mse": [], "normal": [], "jacobian": [], "lr": [], "val_step": [],
+              "val_rms_over_diag": []}
     if resume is not None:
         ck = read_checkpoint(resume)
         fp = ck["data"].get("fingerprint")
@@ -439,10 +450,10 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
             pick = train_idx[torch.randperm(len(train_idx), generator=g)[: tc.batch_size].numpy()]
         else:
             pick = train_idx[torch.randint(len(train_idx), (tc.batch_size,), generator=g).numpy()]
-        ctxs, targets, centroids, normals = bank.batch(pick)
-        loss, parts = loss_module(bank.source, ctxs, targets, centroids, normals)
+        ctxs, targets, centroids, normals, J_target = bank.batch(pick, with_jacobians=cfg.lambda_j > 0)
+        loss, parts = loss_module(bank.source, ctxs, targets, centroids, normals, J_target)
         logged = torch.stack([loss.detach().to(torch.float64), parts["mse"].to(torch.float64),
-                              parts["normal"].to(torch.float64)])
+                              parts["normal"].to(torch.float64), parts["jacobian"].to(torch.float64)])
         if world > 1:
             dist.all_reduce(logged)
             logged /= world
@@ -455,11 +466,12 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
         if tc.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
         opt.step()
-        lv, mv, nv = (float(x) for x in logged)
+        lv, mv, nv, jv = (float(x) for x in logged)
         curves["step"].append(step)
         curves["loss"].append(lv)
         curves["mse"].append(mv)
         curves["normal"].append(nv)
+        curves.setdefault("jacobian", []).append(jv)
         curves["lr"].append(lr)
         if rank == 0:
             bar.set_postfix(loss=f"{lv:.3g}", val=f"{val_rms:.4f}")
@@ -468,6 +480,11 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
     bar.close()
     metrics["steps"] = end
     metrics["world_size"] = world
+    if world > 1:  # DDP keeps replicas equal; check it (cheap) and record the largest difference
+        flat = torch.cat([p.detach().reshape(-1).to(torch.float64) for p in model.parameters()])
+        gathered = [torch.empty_like(flat) for _ in range(world)]
+        dist.all_gather(gathered, flat)
+        metrics["replica_max_abs_diff"] = max(float((g - gathered[0]).abs().max()) for g in gathered)
     metrics["train_seconds"] = metrics.pop("train_seconds_before", 0.0) + time.perf_counter() - t0
     if rank == 0 and len(test_idx):
         metrics["test"] = evaluate_reconstruction(model, ds, test_idx, tc.batch_size, cache_dir=cache_dir)
@@ -500,6 +517,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="architecture (default cpu-fast; tiny with PANDAS_NB_FAST=1)")
     p.add_argument("--aggregator", choices=("spectral", "mean", "max"), default=None, help="global code aggregator")
     p.add_argument("--lambda-n", type=float, default=None, help="weight of the normal term")
+    p.add_argument("--lambda-j", type=float, default=None, help="weight of the tangent Jacobian term (0: paper's loss)")
     p.add_argument("--batch-size", type=int, default=None, help="targets per step and process (default 8)")
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 2e-3)")
     p.add_argument("--val-every", type=int, default=None, help="validation/checkpoint period in steps")
@@ -523,6 +541,8 @@ def cli_main(argv: list[str]) -> int:
         overrides["aggregator"] = args.aggregator
     if args.lambda_n is not None:
         overrides["lambda_n"] = args.lambda_n
+    if args.lambda_j is not None:
+        overrides["lambda_j"] = args.lambda_j
     cfg = PaNDaSConfig.preset(preset, **overrides)
     tdict = {"device": args.device, "seed": args.seed}
     tdict["steps"] = args.steps if args.steps is not None else (20 if fast else TrainConfig.steps)

@@ -5,9 +5,11 @@ import pytest
 import scipy.linalg
 import torch
 
-from pandas_nb.losses import jacobian_normals, normal_cosine_loss, pandas_loss, rms_over_diag, vertex_mse
+from pandas_nb.losses import (jacobian_normals, normal_cosine_loss, pandas_loss, rms_over_diag,
+                              tangent_jacobian_mse, vertex_mse)
 from pandas_nb.mesh import face_normals
 from pandas_nb.nn import DiffusionNet, JacobianGenerator, PaNDaS, PaNDaSConfig, diffusion_tensors
+from pandas_nb.nn.generator import GroupNorm
 from pandas_nb.nn.diffusion_net import (DENORMAL_FLOOR, LearnedTimeDiffusion, SpatialGradientFeatures,
                                         stack_diffusion_tensors)
 from pandas_nb.operators import compute_diffusion_operators, cotan_laplacian, icosphere, mass_matrix
@@ -129,6 +131,20 @@ def test_generator_identity_at_zero_code_is_exact():
         gen(u, torch.zeros(49, 5, dtype=torch.float64))
 
 
+def test_group_norm_matches_torch():
+    torch.manual_seed(0)
+    ours, ref = GroupNorm(4, 16).double(), torch.nn.GroupNorm(4, 16).double()
+    with torch.no_grad():
+        ours.weight.uniform_(0.5, 2.0)
+        ours.bias.normal_()
+    ref.load_state_dict(ours.state_dict())
+    x = torch.randn(40, 16, dtype=torch.float64, requires_grad=True)
+    torch.testing.assert_close(ours(x), ref(x))
+    g1 = torch.autograd.grad(ours(x).sin().sum(), x)[0]
+    g2 = torch.autograd.grad(ref(x).sin().sum(), x)[0]
+    torch.testing.assert_close(g1, g2)
+
+
 @pytest.fixture(scope="module")
 def finger_model():
     torch.manual_seed(0)
@@ -222,3 +238,17 @@ def test_loss_terms_against_references():
         np.sqrt(((V - T) ** 2).sum(1).mean()) / diag, rel=1e-12)
     with pytest.raises(ValueError, match="same shape"):
         vertex_mse(X, Tt[:, :5])
+    # tangent Jacobian term: zero for the exact Jacobians and, at T = S, for the identity
+    nS = torch.as_tensor(face_normals(V, F))
+    assert float(tangent_jacobian_mse(J, J, nS)) == 0.0
+    J_S = torch.as_tensor(solver.jacobians(V))  # the tangent projector, not the identity
+    assert float(tangent_jacobian_mse(eye, J_S, nS)) < 1e-20
+    assert float((eye - J_S).abs().max()) > 0.1
+    # normal components of J are ignored: J + a n^T has the same value
+    a = torch.randn(len(F), 3, 1, dtype=torch.float64)
+    ref_val = float(tangent_jacobian_mse(eye, J, nS))
+    assert float(tangent_jacobian_mse(eye + a * nS[:, None, :], J, nS)) == pytest.approx(ref_val, rel=1e-10)
+    P = torch.eye(3, dtype=torch.float64) - nS[:, :, None] * nS[:, None, :]
+    assert ref_val == pytest.approx(float((((eye - J) @ P) ** 2).mean()), rel=1e-12)
+    with pytest.raises(ValueError, match="needs J_target"):
+        pandas_loss(X, Tt, eye[None], edges, nT[None], 0.5, lambda_j=1.0)

@@ -30,11 +30,14 @@ def _equal_weights(a, b):
     return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path):
+@pytest.mark.parametrize("lambda_j", [0.0, 1.0])
+def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path, lambda_j):
     out = tmp_path / "m.pt"
-    res = train(family, out, TINY, _tc(steps=40, lr=2e-2, val_every=20), progress=False, cache_dir=False)
+    cfg = PaNDaSConfig.preset("tiny", lambda_j=lambda_j)
+    res = train(family, out, cfg, _tc(steps=40, lr=2e-2, val_every=20), progress=False, cache_dir=False)
     loss = np.array(res.curves["loss"])
     assert len(loss) == 40 and np.isfinite(loss).all()
+    assert (np.array(res.curves["jacobian"]) > 0).all() == (lambda_j > 0)
     assert loss[-10:].mean() < 0.6 * loss[:5].mean()
     m = res.metrics
     assert m["test"]["n"] == len(family.split("test")) and m["val"]["n"] == min(4, len(family.split("val")))
@@ -153,7 +156,6 @@ def test_train_config_schedule_and_validation():
 
 
 def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
-    pytest.importorskip("pandas_nb.dataset")
     data = write_dataset_folder(family, tmp_path / "data")
     out = tmp_path / "cli.pt"
     rc = cli_main(["--data", str(data), "--out", str(out), "--steps", "6", "--preset", "tiny", "--seed", "1",

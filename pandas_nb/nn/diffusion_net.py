@@ -88,7 +88,8 @@ def stack_diffusion_tensors(items: list[DiffusionTensors]) -> DiffusionTensors:
         idx = torch.cat([A.indices() + i * n for i, A in enumerate(mats)], dim=1)
         val = torch.cat([A.values() for A in mats])
         B = len(mats)
-        return torch.sparse_coo_tensor(idx, val, (B * n, B * n), check_invariants=False).coalesce()
+        # blocks of coalesced matrices, in order, are coalesced: no re-sort needed
+        return torch.sparse_coo_tensor(idx, val, (B * n, B * n), check_invariants=False, is_coalesced=True)
 
     return DiffusionTensors(
         mass=torch.stack([it.mass for it in items]),

@@ -19,8 +19,31 @@ from __future__ import annotations
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
-__all__ = ["JacobianGenerator"]
+__all__ = ["GroupNorm", "JacobianGenerator"]
+
+
+class GroupNorm(nn.Module):
+    """``nn.GroupNorm`` for (N, C) inputs, computed with ``layer_norm`` on (N, groups, C/groups).
+
+    Same maths and parameters (``weight``, ``bias`` of shape (C,)) as ``nn.GroupNorm(groups, C)``;
+    about 3x faster on CPU for the many-rows, few-channels inputs of a per-face MLP.
+    """
+
+    def __init__(self, groups: int, channels: int, eps: float = 1e-5):
+        super().__init__()
+        if channels % groups:
+            raise ValueError(f"GroupNorm: channels ({channels}) must be divisible by groups ({groups})")
+        self.groups, self.channels, self.eps = int(groups), int(channels), float(eps)
+        self.weight = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x):
+        n = x.shape[0]
+        y = F.layer_norm(x.reshape(n, self.groups, self.channels // self.groups), (self.channels // self.groups,),
+                         eps=self.eps)
+        return y.reshape(n, self.channels) * self.weight + self.bias
 
 
 class JacobianGenerator(nn.Module):
@@ -36,7 +59,7 @@ class JacobianGenerator(nn.Module):
         layers: list[nn.Module] = []
         c = self.local_dim + self.code_dim
         for _ in range(n_layers):
-            layers += [nn.Linear(c, width), nn.GroupNorm(groups, width), nn.ReLU()]
+            layers += [nn.Linear(c, width), GroupNorm(groups, width), nn.ReLU()]
             c = width
         self.hidden = nn.Sequential(*layers)
         self.out = nn.Linear(width, 9, bias=False)

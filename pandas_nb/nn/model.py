@@ -69,6 +69,7 @@ class PaNDaSConfig:
         degenerate_rtol: relative eigenvalue gap under which eigenvectors are pooled as one
             eigenspace by the spectral aggregator (see :mod:`pandas_nb.spectral`).
         lambda_n: weight of the normal term of the loss (:func:`pandas_nb.losses.pandas_loss`).
+        lambda_j: weight of the optional tangent Jacobian term of the loss (0: the paper's loss).
         coord_scale: length unit of the network inputs and of the loss (training sets it to the
             source's bounding-box diagonal; 1.0 means raw coordinates).
         dropout: dropout probability inside DiffusionNet blocks.
@@ -87,6 +88,7 @@ class PaNDaSConfig:
     aggregator: str = "spectral"
     degenerate_rtol: float = 1e-3
     lambda_n: float = 1e-5
+    lambda_j: float = 0.0
     coord_scale: float = 1.0
     dropout: float = 0.0
 
@@ -102,8 +104,8 @@ class PaNDaSConfig:
             raise ValueError(f"PaNDaSConfig.gen_width ({self.gen_width}) must be divisible by gen_groups ({self.gen_groups})")
         if not self.coord_scale > 0:
             raise ValueError(f"PaNDaSConfig.coord_scale must be > 0, got {self.coord_scale!r}")
-        if self.lambda_n < 0 or self.degenerate_rtol < 0 or not 0 <= self.dropout < 1:
-            raise ValueError("PaNDaSConfig: lambda_n and degenerate_rtol must be >= 0 and dropout in [0, 1)")
+        if self.lambda_n < 0 or self.lambda_j < 0 or self.degenerate_rtol < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("PaNDaSConfig: lambda_n, lambda_j and degenerate_rtol must be >= 0 and dropout in [0, 1)")
 
     @property
     def n_eigenpairs(self) -> int:
