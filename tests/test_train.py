@@ -168,3 +168,20 @@ def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
     assert json.loads((tmp_path / "m.json").read_text())["test"]["n"] == len(family.split("test"))
     with pytest.raises(SystemExit):
         cli_main(["--data", str(data)])  # --out missing
+
+
+def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
+    """The checkpoint recipe runs the data_synth command, trains and records metrics (tiny sizes)."""
+    from pandas_nb import make_checkpoints as mc
+
+    recipe = {"n": 8, "seed": 0, "preset": "tiny", "model": {"lambda_j": 1.0},
+              "train": {"steps": 3, "batch_size": 2, "val_every": 3, "seed": 0}}
+    monkeypatch.setitem(mc.RECIPES, "hand", recipe)
+    assert mc.main(["--families", "hand", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
+                    "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
+    table = json.loads((tmp_path / "ck" / "metrics.json").read_text())
+    entry = table["hand"]
+    assert entry["dataset_command"] == "python -m data_synth make --family hand --n 8 --seed 0 --out DIR"
+    model = load_checkpoint(tmp_path / "ck" / "hand.pt", expected_fingerprint=entry["data_fingerprint"])
+    assert model.checkpoint_info["metrics"]["test"] == entry["test"]
+    assert entry["file_bytes"] < 5_000_000

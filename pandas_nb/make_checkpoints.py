@@ -1,0 +1,107 @@
+"""Rebuild the shipped pretrained checkpoints (``pandas_nb/checkpoints/{hand,body,face}.pt``).
+
+One documented command::
+
+    python -m pandas_nb.make_checkpoints --out pandas_nb/checkpoints
+
+For each family it (1) generates the dataset with ``python -m data_synth make --family F --n N
+--seed S`` (recorded in :data:`RECIPES`), (2) trains with :func:`pandas_nb.train.train`, (3) writes
+``F.pt`` and adds the family's entry (dataset command and fingerprint, settings, wall time,
+held-out metrics) to ``metrics.json`` beside it. Use ``--families hand`` for one family and
+``--threads 1`` on a busy machine (two OpenMP threads on two shared cores are much slower than one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .nn.model import PaNDaSConfig
+from .train import TrainConfig, checkpoint_dir, train
+
+__all__ = ["RECIPES", "make_checkpoint", "main"]
+
+#: dataset and training recipe of each shipped checkpoint
+RECIPES: dict[str, dict] = {
+    "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
+             "train": {"steps": 2400, "lr": 3e-3, "batch_size": 8, "val_every": 400, "seed": 0}},
+    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
+             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 8, "val_every": 250, "seed": 0}},
+    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
+             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 8, "val_every": 250, "seed": 0}},
+}
+
+
+def _dataset_command(family: str, recipe: dict, out: Path) -> list[str]:
+    return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(recipe["n"]),
+            "--seed", str(recipe["seed"]), "--out", str(out), "--quiet"]
+
+
+def make_checkpoint(family: str, out_dir, work_dir, recipe: dict | None = None, progress: bool = True,
+                    cache_dir=None) -> dict:
+    """Generate ``family``'s dataset in ``work_dir``, train, write ``out_dir/family.pt``; return its metrics entry."""
+    if family not in RECIPES and recipe is None:
+        raise ValueError(f"make_checkpoint: no recipe for family {family!r}; known: {sorted(RECIPES)}")
+    recipe = recipe or RECIPES[family]
+    out_dir, work_dir = Path(out_dir), Path(work_dir)
+    data = work_dir / f"{family}-n{recipe['n']}-seed{recipe['seed']}"
+    cmd = _dataset_command(family, recipe, data)
+    if not (data / "dataset.json").exists():
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                            os.environ.get("PYTHONPATH", "")])}
+        subprocess.run(cmd, check=True, env=env)
+    cfg = PaNDaSConfig.preset(recipe["preset"], **recipe.get("model", {}))
+    tc = TrainConfig(**recipe["train"])
+    t0 = time.perf_counter()
+    res = train(data, out_dir / f"{family}.pt", cfg, tc, progress=progress, cache_dir=cache_dir)
+    ck_size = (out_dir / f"{family}.pt").stat().st_size
+    return {
+        "dataset_command": " ".join(["python"] + cmd[1:-3] + ["--out", "DIR"]),
+        "data_fingerprint": _fingerprint(data),
+        "preset": recipe["preset"], "model_overrides": recipe.get("model", {}), "train": tc.to_dict(),
+        "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(res.metrics["train_seconds"], 1),
+        "test": res.metrics.get("test"), "val": res.metrics.get("val"), "file_bytes": ck_size,
+    }
+
+
+def _fingerprint(data: Path) -> str:
+    from .dataset import load_dataset
+
+    return load_dataset(data).fingerprint
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pandas_nb.make_checkpoints [--families ...] [--out DIR] [--work DIR] [--threads K]``."""
+    p = argparse.ArgumentParser(prog="python -m pandas_nb.make_checkpoints", description=__doc__.split("\n\n")[0])
+    p.add_argument("--families", nargs="+", default=list(RECIPES), choices=sorted(RECIPES))
+    p.add_argument("--out", default=str(checkpoint_dir()), help="where the .pt files and metrics.json go")
+    p.add_argument("--work", default="runs/checkpoint-data", help="folder for the generated datasets")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--cache-dir", default=None, help="operator cache folder")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    if args.threads > 0:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics_path = out / "metrics.json"
+    table = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    for family in args.families:
+        entry = make_checkpoint(family, out, args.work, progress=not args.quiet, cache_dir=args.cache_dir)
+        table[family] = entry
+        metrics_path.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
+        t = entry["test"] or {}
+        print(f"{family}: test RMS/diag {t.get('rms_over_diag_mean', float('nan')):.4%} "
+              f"in {entry['wall_seconds']:.0f} s -> {out / (family + '.pt')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
