@@ -22,18 +22,20 @@ import time
 from pathlib import Path
 
 from .nn.model import PaNDaSConfig
-from .train import TrainConfig, checkpoint_dir, train
+from .train import TrainConfig, checkpoint_dir, read_checkpoint, train
 
 __all__ = ["RECIPES", "make_checkpoint", "main"]
 
 #: dataset and training recipe of each shipped checkpoint
 RECIPES: dict[str, dict] = {
-    "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
-             "train": {"steps": 2400, "lr": 3e-3, "batch_size": 8, "val_every": 400, "seed": 0}},
-    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
-             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 8, "val_every": 250, "seed": 0}},
-    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"lambda_j": 1.0},
-             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 8, "val_every": 250, "seed": 0}},
+    # "nproc": training processes (torchrun, 1 thread each, gloo); the hand recipe is the 10-minute
+    # two-core goal run of the closing note
+    "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 2,
+             "train": {"steps": 1300, "lr": 3e-3, "batch_size": 4, "val_every": 260, "seed": 0}},
+    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 1,
+             "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
+    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 1,
+             "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
 }
 
 
@@ -57,16 +59,46 @@ def make_checkpoint(family: str, out_dir, work_dir, recipe: dict | None = None, 
         subprocess.run(cmd, check=True, env=env)
     cfg = PaNDaSConfig.preset(recipe["preset"], **recipe.get("model", {}))
     tc = TrainConfig(**recipe["train"])
+    out_path = out_dir / f"{family}.pt"
     t0 = time.perf_counter()
-    res = train(data, out_dir / f"{family}.pt", cfg, tc, progress=progress, cache_dir=cache_dir)
-    ck_size = (out_dir / f"{family}.pt").stat().st_size
+    nproc = int(recipe.get("nproc", 1))
+    if nproc > 1:
+        _train_torchrun(nproc, data, out_path, recipe, tc, progress, cache_dir)
+        metrics = read_checkpoint(out_path)["metrics"]
+    else:
+        metrics = train(data, out_path, cfg, tc, progress=progress, cache_dir=cache_dir).metrics
+    ck_size = out_path.stat().st_size
     return {
         "dataset_command": " ".join(["python"] + cmd[1:-3] + ["--out", "DIR"]),
         "data_fingerprint": _fingerprint(data),
         "preset": recipe["preset"], "model_overrides": recipe.get("model", {}), "train": tc.to_dict(),
-        "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(res.metrics["train_seconds"], 1),
-        "test": res.metrics.get("test"), "val": res.metrics.get("val"), "file_bytes": ck_size,
+        "nproc": nproc, "steps_per_second": round(tc.steps / metrics["train_seconds"], 3),
+        "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(metrics["train_seconds"], 1),
+        "test": metrics.get("test"), "val": metrics.get("val"), "file_bytes": ck_size,
     }
+
+
+_MODEL_FLAGS = {"aggregator": "--aggregator", "lambda_n": "--lambda-n", "lambda_j": "--lambda-j"}
+
+
+def _train_torchrun(nproc, data, out_path, recipe, tc: TrainConfig, progress, cache_dir) -> None:
+    """Run the ``train`` command under torchrun (one thread per process)."""
+    unknown = sorted(set(recipe.get("model", {})) - set(_MODEL_FLAGS))
+    if unknown:
+        raise ValueError(f"make_checkpoint: model settings {unknown} cannot be passed to the train command")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc),
+           "-m", "pandas_nb.train", "--data", str(data), "--out", str(out_path), "--preset", recipe["preset"],
+           "--steps", str(tc.steps), "--batch-size", str(tc.batch_size), "--lr", str(tc.lr),
+           "--val-every", str(tc.val_every), "--seed", str(tc.seed), "--threads", "1"]
+    for k, v in recipe.get("model", {}).items():
+        cmd += [_MODEL_FLAGS[k], str(v)]
+    if cache_dir is not None:
+        cmd += ["--cache-dir", str(cache_dir)]
+    if not progress:
+        cmd.append("--quiet")
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
+    subprocess.run(cmd, check=True, env=env)
 
 
 def _fingerprint(data: Path) -> str:

@@ -42,6 +42,7 @@ __all__ = [
     "eigenvalue_groups",
     "spectral_coefficients",
     "spectral_descriptor",
+    "spectral_gram_descriptor",
     "SpectralAggregator",
     "MeanPool",
     "MaxPool",
@@ -119,21 +120,62 @@ def spectral_descriptor(p: torch.Tensor, groups: np.ndarray | torch.Tensor, eps:
     return torch.sqrt(mean_sq + eps) - eps**0.5
 
 
+def _group_ids(p: torch.Tensor, groups) -> tuple[torch.Tensor, int, torch.Tensor]:
+    """Flattened group ids, disjoint across batch rows; their count; members per group."""
+    g = torch.as_tensor(np.asarray(groups), dtype=torch.long, device=p.device)
+    if tuple(g.shape) != tuple(p.shape[:-1]):
+        raise ValueError(f"spectral descriptor: need one group id per coefficient {tuple(p.shape[:-1])}, got {tuple(g.shape)}")
+    g2 = g.reshape(-1, g.shape[-1])
+    span = g2.max(dim=-1).values + 1
+    offsets = torch.cumsum(span, 0) - span
+    flat = (g2 + offsets[:, None]).reshape(-1)
+    n_groups = int(span.sum().item())
+    count = torch.zeros(n_groups, dtype=p.dtype, device=p.device).index_add(0, flat, torch.ones_like(flat, dtype=p.dtype))
+    return flat, n_groups, count
+
+
+def spectral_gram_descriptor(p: torch.Tensor, groups, eps: float = 1e-6) -> torch.Tensor:
+    r"""(s, C (C + 1) / 2) invariant descriptor keeping the relative signs of channels.
+
+    For the eigenspace group ``g`` of coefficient ``k``: the channel Gram matrix
+    :math:`G_g = \frac{1}{|g|} \sum_{k' \in g} p_{k'} p_{k'}^\top` (C x C), invariant to signs and
+    to any rotation inside the group, upper triangle, through the signed square root
+    ``sign(x) (sqrt(|x| + eps) - sqrt(eps))`` so that it scales like ``p``. Its diagonal is
+    :func:`spectral_descriptor` (up to eps). ``p (..., s, C)``, ``groups (..., s)``.
+    """
+    C = p.shape[-1]
+    flat, n_groups, count = _group_ids(p, groups)
+    p2 = p.reshape(-1, C)
+    outer = (p2[:, :, None] * p2[:, None, :]).reshape(-1, C * C)
+    G = torch.zeros(n_groups, C * C, dtype=p.dtype, device=p.device).index_add(0, flat, outer) / count[:, None]
+    iu = torch.triu_indices(C, C, device=p.device)
+    vals = G[flat].reshape(-1, C, C)[:, iu[0], iu[1]].reshape(*p.shape[:-1], -1)
+    return torch.sign(vals) * (torch.sqrt(vals.abs() + eps) - eps**0.5)
+
+
+DESCRIPTORS = ("magnitude", "gram")
+
+
 class SpectralAggregator(nn.Module):
     """``forward(b (m, C), face_areas (m,), face_evecs (m, >=s), evals (>=s,)) -> (s * C,)``
     (a batch: a leading B on every argument and the result).
 
     Coefficients on the first ``n_coeffs`` eigenvectors (:func:`spectral_coefficients`) made
-    invariant by :func:`spectral_descriptor` with groups of relative width ``degenerate_rtol``.
-    No parameters.
+    invariant by :func:`spectral_descriptor` (``descriptor="magnitude"``, ``s * C`` numbers) or
+    :func:`spectral_gram_descriptor` (``"gram"``, ``s * C (C + 1) / 2`` numbers) with groups of
+    relative width ``degenerate_rtol``. No parameters.
     """
 
-    def __init__(self, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3):
+    def __init__(self, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3, descriptor: str = "magnitude"):
         super().__init__()
         if n_coeffs < 1:
             raise ValueError(f"SpectralAggregator: n_coeffs must be >= 1, got {n_coeffs}")
+        if descriptor not in DESCRIPTORS:
+            raise ValueError(f"SpectralAggregator: descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
         self.channels, self.n_coeffs, self.degenerate_rtol = int(channels), int(n_coeffs), float(degenerate_rtol)
-        self.out_dim = self.channels * self.n_coeffs
+        self.descriptor = descriptor
+        per = self.channels if descriptor == "magnitude" else self.channels * (self.channels + 1) // 2
+        self.out_dim = per * self.n_coeffs
 
     def forward(self, b, face_areas, face_evecs, evals):
         s = self.n_coeffs
@@ -142,13 +184,15 @@ class SpectralAggregator(nn.Module):
         p = spectral_coefficients(b, face_areas, face_evecs[..., :s])
         lam = evals[..., :s].detach().cpu().numpy()
         groups = np.stack([eigenvalue_groups(row, self.degenerate_rtol) for row in lam.reshape(-1, s)]).reshape(lam.shape)
+        if self.descriptor == "gram":
+            return spectral_gram_descriptor(p, groups).flatten(-2)
         return spectral_descriptor(p, groups).flatten(-2)
 
 
 class MeanPool(nn.Module):
     """Ablation: ``(C,)`` area-weighted mean of ``b (m, C)`` (same ``forward`` signature, batches too)."""
 
-    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0):
+    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0, descriptor: str = "magnitude"):
         super().__init__()
         self.channels = self.out_dim = int(channels)
 
@@ -159,7 +203,7 @@ class MeanPool(nn.Module):
 class MaxPool(nn.Module):
     """Ablation: ``(C,)`` channel-wise maximum of ``b (m, C)`` over faces (same ``forward`` signature, batches too)."""
 
-    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0):
+    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0, descriptor: str = "magnitude"):
         super().__init__()
         self.channels = self.out_dim = int(channels)
 
@@ -170,8 +214,9 @@ class MaxPool(nn.Module):
 AGGREGATORS = {"spectral": SpectralAggregator, "mean": MeanPool, "max": MaxPool}
 
 
-def make_aggregator(name: str, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3) -> nn.Module:
-    """The aggregator called ``name`` (one of :data:`AGGREGATORS`)."""
+def make_aggregator(name: str, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3,
+                    descriptor: str = "magnitude") -> nn.Module:
+    """The aggregator called ``name`` (one of :data:`AGGREGATORS`); ``descriptor`` applies to ``"spectral"``."""
     if name not in AGGREGATORS:
         raise ValueError(f"unknown aggregator {name!r}; choose one of {sorted(AGGREGATORS)}")
-    return AGGREGATORS[name](channels, n_coeffs, degenerate_rtol)
+    return AGGREGATORS[name](channels, n_coeffs, degenerate_rtol, descriptor)

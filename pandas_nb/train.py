@@ -387,7 +387,10 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
         fp = ck["data"].get("fingerprint")
         if fp != ds.fingerprint:
             raise ValueError(f"resume: {ck['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
-        if model_config is not None and model_config != ck["model_config"]:
+        given = model_config
+        if given is not None and tc.normalize_scale:  # the stored config has the data's scale filled in
+            given = dataclasses.replace(given, coord_scale=ck["model_config"].coord_scale)
+        if given is not None and given != ck["model_config"]:
             raise ValueError(f"resume: model config differs from the checkpoint's ({ck['model_config']})")
         cfg = ck["model_config"]
         torch.manual_seed(tc.seed)

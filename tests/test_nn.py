@@ -120,6 +120,9 @@ def test_generator_identity_at_zero_code_is_exact():
     J = gen(u, mask[:, None] * z)
     assert torch.equal(J[mask == 0], eye[mask == 0])  # unmasked faces: exactly identity
     assert (J[mask == 1] - eye[mask == 1]).abs().amax(dim=(1, 2)).min() > 1e-6
+    # one code per shape (split first layer) equals the code repeated on every face
+    torch.testing.assert_close(gen(u, z), gen(u, z.expand(50, 5)))
+    torch.testing.assert_close(gen.raw_shared(u, z), gen.raw(u, z.expand(50, 5)))
     # batched form, same values
     Jb = gen(u, torch.stack([torch.zeros(5, dtype=torch.float64), z]), batched=True)
     assert torch.equal(Jb[0], eye)

@@ -8,7 +8,8 @@ import torch
 from pandas_nb.nn import PaNDaS, PaNDaSConfig
 from pandas_nb.operators import compute_eigenbasis, face_areas, icosphere
 from pandas_nb.spectral import (MaxPool, MeanPool, SpectralAggregator, eigenvalue_groups, face_values,
-                                make_aggregator, spectral_coefficients, spectral_descriptor)
+                                make_aggregator, spectral_coefficients, spectral_descriptor,
+                                spectral_gram_descriptor)
 
 from _model_fixtures import bend, finger
 
@@ -71,6 +72,40 @@ def test_descriptor_invariant_to_signs_and_eigenspace_rotations(sphere2):
     p = torch.zeros(3, 2, dtype=torch.float64, requires_grad=True)
     spectral_descriptor(p, np.array([0, 1, 1])).sum().backward()
     assert torch.isfinite(p.grad).all()
+
+
+def test_gram_descriptor_invariance_and_diagonal(sphere2):
+    V, F, eb, A, fe = sphere2
+    rng = np.random.default_rng(3)
+    b = torch.as_tensor(rng.normal(size=(len(F), 3)) + V[F].mean(1))
+    evals = torch.as_tensor(eb.evals)
+    agg = SpectralAggregator(3, 16, degenerate_rtol=1e-6, descriptor="gram")
+    ref = agg(b, A, fe, evals)
+    assert ref.shape == (16 * 6,) and agg.out_dim == 96
+    assert torch.equal(agg(b, A, fe * torch.as_tensor(rng.choice([-1.0, 1.0], size=16)), evals), ref)
+    rot = fe.clone()
+    for lo, hi in ((1, 4), (4, 9), (9, 12), (12, 16)):
+        Q = torch.as_tensor(np.linalg.qr(rng.normal(size=(hi - lo, hi - lo)))[0])
+        rot[:, lo:hi] = fe[:, lo:hi] @ Q
+    torch.testing.assert_close(agg(b, A, rot, evals), ref, atol=1e-8, rtol=1e-6)
+    # reference for one group: mean of outer products, upper triangle, signed square root
+    p = spectral_coefficients(b, A, fe)
+    groups = eigenvalue_groups(evals, 1e-6)
+    G = (p[1:4, :, None] * p[1:4, None, :]).mean(0)
+    iu = np.triu_indices(3)
+    want = np.sign(G.numpy()[iu]) * (np.sqrt(np.abs(G.numpy()[iu]) + 1e-6) - 1e-3)
+    np.testing.assert_allclose(spectral_gram_descriptor(p, groups)[2].numpy(), want, rtol=1e-10)
+    # its diagonal is the magnitude descriptor (up to eps) and it keeps channel signs that |p| loses
+    diag = spectral_gram_descriptor(p, groups)[:, [0, 3, 5]]
+    np.testing.assert_allclose(diag.numpy(), spectral_descriptor(p, groups).numpy(), atol=1e-3)
+    flipped = p * torch.tensor([1.0, -1.0, 1.0], dtype=p.dtype)
+    assert torch.equal(spectral_descriptor(flipped, groups), spectral_descriptor(p, groups))
+    assert not torch.allclose(spectral_gram_descriptor(flipped, groups), spectral_gram_descriptor(p, groups))
+    q = torch.zeros(3, 2, dtype=torch.float64, requires_grad=True)
+    spectral_gram_descriptor(q, np.array([0, 1, 1])).sum().backward()
+    assert torch.isfinite(q.grad).all()
+    with pytest.raises(ValueError, match="descriptor"):
+        SpectralAggregator(3, 16, descriptor="cubic")
 
 
 def test_pooling_alternatives(sphere2):

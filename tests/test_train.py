@@ -97,6 +97,9 @@ def test_same_seed_same_weights_and_exact_resume(family, tmp_path):
     assert read_checkpoint(half)["step"] == 6
     r = train(family, tmp_path / "full.pt", None, _tc(seed=3), resume=half, progress=False, cache_dir=False)
     assert _equal_weights(r.model, a)
+    # passing the same architecture again is fine (the stored one has the data's scale filled in)
+    r2 = train(family, None, TINY, _tc(seed=3), resume=half, progress=False, cache_dir=False)
+    assert _equal_weights(r2.model, a)
     assert r.curves["step"] == list(range(12))
     # resuming on other data or with another architecture is refused
     other = bent_family(16, seed=1, level=1)

@@ -34,10 +34,10 @@ class GlobalEncoder(nn.Module):
 
     def __init__(self, c_in: int, channels: int, code_dim: int, width: int = 128, n_blocks: int = 4,
                  aggregator: str = "spectral", n_coeffs: int = 32, degenerate_rtol: float = 1e-3,
-                 dropout: float = 0.0):
+                 dropout: float = 0.0, descriptor: str = "magnitude"):
         super().__init__()
         self.features = DiffusionNet(c_in, channels, width, n_blocks, outputs_at="faces", dropout=dropout)
-        self.aggregate = make_aggregator(aggregator, channels, n_coeffs, degenerate_rtol)
+        self.aggregate = make_aggregator(aggregator, channels, n_coeffs, degenerate_rtol, descriptor)
         self.linear = nn.Linear(self.aggregate.out_dim, code_dim)
 
     def forward(self, x: torch.Tensor, ops: DiffusionTensors, face_areas: torch.Tensor,

@@ -71,6 +71,21 @@ class JacobianGenerator(nn.Module):
         lead = x.shape[:-1]
         return self.out(self.hidden(x.reshape(-1, x.shape[-1]))).reshape(*lead, 9)
 
+    def raw_shared(self, u: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``h(u, z)`` for one code per shape: ``z (..., r)`` -> (..., m, 9).
+
+        Same value as :meth:`raw` with ``z`` repeated on every face (up to round-off), cheaper: the
+        first layer ``W [u; z] + b`` is split into ``W_u u`` (computed once for all codes) plus
+        ``W_z z + b`` (once per code).
+        """
+        first = self.hidden[0]
+        l = self.local_dim
+        a = F.linear(u, first.weight[:, :l])  # (m, w)
+        c = F.linear(z, first.weight[:, l:], first.bias)  # (..., w)
+        x = a + c.unsqueeze(-2)  # (..., m, w)
+        lead = x.shape[:-1]
+        return self.out(self.hidden[1:](x.reshape(-1, x.shape[-1]))).reshape(*lead, 9)
+
     def forward(self, u: torch.Tensor, z: torch.Tensor, batched: bool = False) -> torch.Tensor:
         if u.ndim != 2 or u.shape[1] != self.local_dim:
             raise ValueError(f"JacobianGenerator: u must be (m, {self.local_dim}), got {tuple(u.shape)}")
@@ -79,14 +94,18 @@ class JacobianGenerator(nn.Module):
         if z.shape[-1] != self.code_dim:
             raise ValueError(f"JacobianGenerator: code must end with dimension {self.code_dim}, got {tuple(z.shape)}")
         want = 3 if batched else 2
+        zeros = torch.zeros(self.code_dim, dtype=u.dtype, device=u.device)
         if z.ndim == want - 1:  # same code on every face
-            z = z.unsqueeze(-2).expand(*z.shape[:-1], m, self.code_dim)
-        if z.ndim != want or z.shape[-2] != m:
+            h0 = self.raw_shared(u, zeros)
+            A = self.raw_shared(u, z) - h0
+            zero = (z == 0).all(dim=-1)[..., None, None]
+        elif z.ndim == want and z.shape[-2] == m:
+            h0 = self.raw(u, zeros.expand(m, self.code_dim))
+            A = self.raw(u, z) - h0
+            zero = (z == 0).all(dim=-1, keepdim=True)
+        else:
             shapes = "(B, r) or (B, m, r)" if batched else "(r,) or (m, r)"
             raise ValueError(f"JacobianGenerator: code must be {shapes} with m={m}, r={self.code_dim}; got {tuple(z.shape)}")
-        h0 = self.raw(u, torch.zeros(m, self.code_dim, dtype=u.dtype, device=u.device))
-        A = self.raw(u, z) - h0
-        zero = (z == 0).all(dim=-1, keepdim=True)
         A = torch.where(zero, torch.zeros_like(A), A)
         eye = torch.eye(3, dtype=u.dtype, device=u.device).reshape(9)
         return (eye + A).reshape(*A.shape[:-1], 3, 3)

@@ -66,6 +66,8 @@ class PaNDaSConfig:
         gen_width, gen_layers, gen_groups: generator MLP ``gen_layers x (Linear(gen_width),
             GroupNorm(gen_groups), ReLU)``.
         aggregator: ``"spectral"`` (PaNDaS), ``"mean"`` or ``"max"`` (ablations).
+        spectral_descriptor: ``"magnitude"`` (per-coefficient group RMS) or ``"gram"`` (per-group
+            channel Gram matrix, keeps relative signs), see :mod:`pandas_nb.spectral`.
         degenerate_rtol: relative eigenvalue gap under which eigenvectors are pooled as one
             eigenspace by the spectral aggregator (see :mod:`pandas_nb.spectral`).
         lambda_n: weight of the normal term of the loss (:func:`pandas_nb.losses.pandas_loss`).
@@ -86,6 +88,7 @@ class PaNDaSConfig:
     gen_layers: int = 4
     gen_groups: int = 4
     aggregator: str = "spectral"
+    spectral_descriptor: str = "magnitude"
     degenerate_rtol: float = 1e-3
     lambda_n: float = 1e-5
     lambda_j: float = 0.0
@@ -100,6 +103,8 @@ class PaNDaSConfig:
                 raise ValueError(f"PaNDaSConfig.{name} must be a positive integer, got {v!r}")
         if self.aggregator not in AGGREGATORS:
             raise ValueError(f"PaNDaSConfig.aggregator must be one of {sorted(AGGREGATORS)}, got {self.aggregator!r}")
+        if self.spectral_descriptor not in ("magnitude", "gram"):
+            raise ValueError(f"PaNDaSConfig.spectral_descriptor must be 'magnitude' or 'gram', got {self.spectral_descriptor!r}")
         if self.gen_width % self.gen_groups:
             raise ValueError(f"PaNDaSConfig.gen_width ({self.gen_width}) must be divisible by gen_groups ({self.gen_groups})")
         if not self.coord_scale > 0:
@@ -137,8 +142,8 @@ class PaNDaSConfig:
 #: two CPU cores in ten minutes. ``tiny``: tests and PANDAS_NB_FAST runs.
 PRESETS: dict[str, dict] = {
     "paper": {},
-    "cpu-fast": dict(width=32, n_blocks=2, k_eig=32, local_dim=32, encoder_channels=16, n_spectral=16,
-                     code_dim=32, gen_width=64, gen_layers=3, gen_groups=4, lambda_n=1e-4),
+    "cpu-fast": dict(width=64, n_blocks=2, k_eig=32, local_dim=64, encoder_channels=16, n_spectral=16,
+                     code_dim=64, gen_width=128, gen_layers=3, gen_groups=4, lambda_n=1e-4),
     "tiny": dict(width=8, n_blocks=1, k_eig=8, local_dim=8, encoder_channels=4, n_spectral=6,
                  code_dim=8, gen_width=16, gen_layers=2, gen_groups=4, lambda_n=1e-4),
 }
@@ -218,7 +223,7 @@ class PaNDaS(nn.Module):
         c = self.config
         self.g = LocalFeatureNet(3, c.local_dim, c.width, c.n_blocks, c.dropout)
         self.f = GlobalEncoder(3, c.encoder_channels, c.code_dim, c.width, c.n_blocks, c.aggregator,
-                               c.n_spectral, c.degenerate_rtol, c.dropout)
+                               c.n_spectral, c.degenerate_rtol, c.dropout, c.spectral_descriptor)
         self.h = JacobianGenerator(c.local_dim, c.code_dim, c.gen_width, c.gen_layers, c.gen_groups)
         self.max_cached_contexts = int(max_cached_contexts)
         self._contexts: OrderedDict[str, MeshContext] = OrderedDict()
