@@ -31,10 +31,10 @@ RECIPES: dict[str, dict] = {
     # "nproc": training processes (torchrun, 1 thread each, gloo); the hand recipe is the 10-minute
     # two-core goal run of the closing note
     "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 1300, "lr": 3e-3, "batch_size": 4, "val_every": 260, "seed": 0}},
-    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 1,
+             "train": {"steps": 1700, "lr": 3e-3, "batch_size": 4, "val_every": 340, "seed": 0}},
+    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
              "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
-    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 1,
+    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
              "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
 }
 

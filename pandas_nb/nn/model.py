@@ -143,7 +143,8 @@ class PaNDaSConfig:
 PRESETS: dict[str, dict] = {
     "paper": {},
     "cpu-fast": dict(width=64, n_blocks=2, k_eig=32, local_dim=64, encoder_channels=16, n_spectral=16,
-                     code_dim=64, gen_width=128, gen_layers=3, gen_groups=4, lambda_n=1e-4),
+                     code_dim=64, gen_width=128, gen_layers=3, gen_groups=4, lambda_n=1e-4,
+                     spectral_descriptor="gram"),
     "tiny": dict(width=8, n_blocks=1, k_eig=8, local_dim=8, encoder_channels=4, n_spectral=6,
                  code_dim=8, gen_width=16, gen_layers=2, gen_groups=4, lambda_n=1e-4),
 }
