@@ -24,7 +24,7 @@ from pathlib import Path
 from .nn.model import PaNDaSConfig
 from .train import TrainConfig, checkpoint_dir, read_checkpoint, train
 
-__all__ = ["RECIPES", "make_checkpoint", "main"]
+__all__ = ["RECIPES", "make_checkpoint", "identity_baseline", "main"]
 
 #: dataset and training recipe of each shipped checkpoint
 RECIPES: dict[str, dict] = {
@@ -75,6 +75,7 @@ def make_checkpoint(family: str, out_dir, work_dir, recipe: dict | None = None, 
         "nproc": nproc, "steps_per_second": round(tc.steps / metrics["train_seconds"], 3),
         "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(metrics["train_seconds"], 1),
         "test": metrics.get("test"), "val": metrics.get("val"), "file_bytes": ck_size,
+        "test_identity_baseline_rms_over_diag": identity_baseline(data),
     }
 
 
@@ -99,6 +100,21 @@ def _train_torchrun(nproc, data, out_path, recipe, tc: TrainConfig, progress, ca
     env = {**os.environ, "OMP_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
     subprocess.run(cmd, check=True, env=env)
+
+
+def identity_baseline(data, split: str = "test") -> float:
+    """Mean RMS/diag of the *source* (moved to each target's vertex mean) against the split's poses:
+    the error of a model that does nothing, to read the trained numbers against."""
+    from .dataset import load_dataset
+
+    ds = load_dataset(data) if isinstance(data, (str, os.PathLike)) else data
+    S = ds.V[ds.source_index]
+    errs = []
+    for i in ds.split(split):
+        T = ds.V[int(i)]
+        X = S - S.mean(0) + T.mean(0)
+        errs.append(float(((X - T) ** 2).sum(1).mean() ** 0.5 / ((T.max(0) - T.min(0)) ** 2).sum() ** 0.5))
+    return sum(errs) / max(len(errs), 1)
 
 
 def _fingerprint(data: Path) -> str:

@@ -188,3 +188,4 @@ def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
     model = load_checkpoint(tmp_path / "ck" / "hand.pt", expected_fingerprint=entry["data_fingerprint"])
     assert model.checkpoint_info["metrics"]["test"] == entry["test"]
     assert entry["file_bytes"] < 5_000_000
+    assert 0 < entry["test_identity_baseline_rms_over_diag"] < 1
