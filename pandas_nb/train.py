@@ -13,7 +13,12 @@ uninterrupted one would have, and the same seed and data give the same weights o
 
 Distributed: run the same command under ``torchrun --nproc_per_node N``; each process draws its
 own targets, gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, nccl on CUDA), and
-rank 0 validates, shows progress and writes checkpoints.
+rank 0 validates, shows progress and writes checkpoints; at the end the replicas are compared
+(``metrics["replica_max_abs_diff"]``, 0 when DDP kept them equal).
+
+Threads: on a CPU shared with other work, two OpenMP threads per process can be several times
+slower than one (threads spin-wait for each other); use ``--threads 1`` and, for two cores,
+``torchrun --nproc_per_node 2``.
 
 Checkpoints (``torch.save`` of plain containers, read with ``torch.load(weights_only=True)``):
 ``format``, ``version``, ``model_config`` / ``train_config`` / ``data`` / ``metrics`` / ``curves``
@@ -77,6 +82,10 @@ class TrainConfig:
         max_val_shapes: validation uses at most this many val shapes (the first ones).
         seed: initialisation and sampling seed. device: ``"cpu"`` or ``"cuda"``.
         normalize_scale: set the model's ``coord_scale`` to the source's bounding-box diagonal.
+        time_budget: if > 0, seconds of training loop (validation included): the run stops when
+            they are spent (or at ``steps``, whichever comes first) and the cosine schedule follows
+            the elapsed fraction of the budget instead of the step count. Such a run depends on
+            the machine's speed, so it is not reproducible step for step.
     """
 
     steps: int = 2000
@@ -91,12 +100,15 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     normalize_scale: bool = True
+    time_budget: float = 0.0
 
     def __post_init__(self):
         if self.steps < 0 or self.batch_size < 1 or self.val_every < 1 or self.warmup < 0 or self.max_val_shapes < 0:
             raise ValueError("TrainConfig: steps, warmup, max_val_shapes must be >= 0; batch_size and val_every >= 1")
         if not self.lr > 0 or not 0 <= self.lr_min_ratio <= 1:
             raise ValueError(f"TrainConfig: lr must be > 0 and lr_min_ratio in [0, 1], got {self.lr}, {self.lr_min_ratio}")
+        if self.time_budget < 0:
+            raise ValueError(f"TrainConfig.time_budget must be >= 0 seconds, got {self.time_budget}")
         if self.device not in ("cpu", "cuda"):
             raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda', got {self.device!r}")
 
@@ -110,12 +122,13 @@ class TrainConfig:
             raise ValueError(f"TrainConfig: unknown settings {unknown}")
         return cls(**d)
 
-    def lr_at(self, step: int) -> float:
-        """Learning rate of ``step``: linear warm-up, then cosine from ``lr`` to ``lr * lr_min_ratio``."""
+    def lr_at(self, step: int, fraction: float | None = None) -> float:
+        """Learning rate of ``step``: linear warm-up, then cosine from ``lr`` to ``lr * lr_min_ratio``
+        over the steps (or over ``fraction`` in [0, 1] of a time budget, when given)."""
         if step < self.warmup:
             return self.lr * (step + 1) / self.warmup
         span = max(1, self.steps - self.warmup)
-        frac = min(1.0, (step - self.warmup) / span)
+        frac = min(1.0, (step - self.warmup) / span if fraction is None else max(0.0, fraction))
         lo = self.lr * self.lr_min_ratio
         return lo + 0.5 * (self.lr - lo) * (1.0 + math.cos(math.pi * frac))
 
@@ -443,9 +456,15 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
         metrics.update(ck["metrics"])
         metrics["train_seconds_before"] = metrics.get("train_seconds", 0.0)
     end = tc.steps if stop_after is None else min(tc.steps, int(stop_after))
-    bar = tqdm(range(start, end), desc="train", disable=not (progress and rank == 0), initial=start, total=tc.steps)
+    bar = tqdm(range(start, end), desc="train", disable=not (progress and rank == 0), initial=start,
+               total=None if tc.time_budget > 0 else tc.steps)
+    budget_used = 0.0  # fraction of tc.time_budget spent, as rank 0 measured it (all ranks agree)
+    t_loop = time.perf_counter()
     for step in bar:
-        lr = tc.lr_at(step)
+        if tc.time_budget > 0 and budget_used >= 1.0:
+            end = step
+            break
+        lr = tc.lr_at(step, budget_used if tc.time_budget > 0 else None)
         for group in opt.param_groups:
             group["lr"] = lr
         g = _step_generator(tc.seed, rank, step)
@@ -455,11 +474,15 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
             pick = train_idx[torch.randint(len(train_idx), (tc.batch_size,), generator=g).numpy()]
         ctxs, targets, centroids, normals, J_target = bank.batch(pick, with_jacobians=cfg.lambda_j > 0)
         loss, parts = loss_module(bank.source, ctxs, targets, centroids, normals, J_target)
+        used = (time.perf_counter() - t_loop) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0
         logged = torch.stack([loss.detach().to(torch.float64), parts["mse"].to(torch.float64),
-                              parts["normal"].to(torch.float64), parts["jacobian"].to(torch.float64)])
+                              parts["normal"].to(torch.float64), parts["jacobian"].to(torch.float64),
+                              torch.tensor(used * world, dtype=torch.float64, device=loss.device)])
         if world > 1:
             dist.all_reduce(logged)
-            logged /= world
+        logged /= world
+        budget_used = float(logged[4])
+        logged = logged[:4]
         if not bool(torch.isfinite(logged).all()):
             raise FloatingPointError(
                 f"training stopped: the loss is not finite (NaN or inf) at step {step} "
@@ -513,7 +536,10 @@ def _parser() -> argparse.ArgumentParser:
                     "`torchrun --nproc_per_node N` (DistributedDataParallel, gloo on CPU, nccl on CUDA).")
     p.add_argument("--data", required=True, help="dataset folder (dataset.json + shapes.npz, or meshes)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
-    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 2000; 20 with PANDAS_NB_FAST=1)")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 2000; 20 with PANDAS_NB_FAST=1; "
+                                                              "with --time-budget: a cap, default none)")
+    p.add_argument("--time-budget", type=float, default=0.0,
+                   help="seconds of training loop; stop when spent, cosine schedule over the budget")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
@@ -548,7 +574,9 @@ def cli_main(argv: list[str]) -> int:
         overrides["lambda_j"] = args.lambda_j
     cfg = PaNDaSConfig.preset(preset, **overrides)
     tdict = {"device": args.device, "seed": args.seed}
-    tdict["steps"] = args.steps if args.steps is not None else (20 if fast else TrainConfig.steps)
+    default_steps = 10**9 if args.time_budget > 0 else (20 if fast else TrainConfig.steps)
+    tdict["steps"] = args.steps if args.steps is not None else default_steps
+    tdict["time_budget"] = args.time_budget
     for name in ("batch_size", "lr", "val_every"):
         if getattr(args, name) is not None:
             tdict[name] = getattr(args, name)
@@ -574,7 +602,7 @@ def cli_main(argv: list[str]) -> int:
     rank = _dist()[0] if not started_group else int(os.environ.get("RANK", "0"))
     if rank == 0:
         m = result.metrics
-        line = f"trained {tc.steps} steps in {m['train_seconds']:.1f} s"
+        line = f"trained {m['steps']} steps in {m['train_seconds']:.1f} s"
         if "test" in m and m["test"]["n"]:
             line += f"; test RMS/diag mean {m['test']['rms_over_diag_mean']:.4%} (n={m['test']['n']})"
         print(line + f"; checkpoint {args.out}")

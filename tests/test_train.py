@@ -189,3 +189,16 @@ def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
     assert model.checkpoint_info["metrics"]["test"] == entry["test"]
     assert entry["file_bytes"] < 5_000_000
     assert 0 < entry["test_identity_baseline_rms_over_diag"] < 1
+
+
+def test_time_budget_stops_and_schedules_by_time(family):
+    tc = TrainConfig(steps=10**6, batch_size=2, lr=1e-3, warmup=2, val_every=10**6, time_budget=2.0,
+                     max_val_shapes=2)
+    res = train(family, None, TINY, tc, progress=False, cache_dir=False)
+    n = res.metrics["steps"]
+    assert 3 <= n < 10**6 and len(res.curves["loss"]) == n
+    lr = np.array(res.curves["lr"])
+    assert lr[2] == pytest.approx(1e-3, rel=0.2) and lr[-1] < 0.5e-3  # cosine over the budget
+    assert res.metrics["train_seconds"] < 2.0 + 5.0
+    with pytest.raises(ValueError, match="time_budget"):
+        TrainConfig(time_budget=-1)
