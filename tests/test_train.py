@@ -30,11 +30,14 @@ def _equal_weights(a, b):
     return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path):
+@pytest.mark.parametrize("lambda_j", [0.0, 1.0])
+def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path, lambda_j):
     out = tmp_path / "m.pt"
-    res = train(family, out, TINY, _tc(steps=40, lr=2e-2, val_every=20), progress=False, cache_dir=False)
+    cfg = PaNDaSConfig.preset("tiny", lambda_j=lambda_j)
+    res = train(family, out, cfg, _tc(steps=40, lr=2e-2, val_every=20), progress=False, cache_dir=False)
     loss = np.array(res.curves["loss"])
     assert len(loss) == 40 and np.isfinite(loss).all()
+    assert (np.array(res.curves["jacobian"]) > 0).all() == (lambda_j > 0)
     assert loss[-10:].mean() < 0.6 * loss[:5].mean()
     m = res.metrics
     assert m["test"]["n"] == len(family.split("test")) and m["val"]["n"] == min(4, len(family.split("val")))
@@ -94,6 +97,9 @@ def test_same_seed_same_weights_and_exact_resume(family, tmp_path):
     assert read_checkpoint(half)["step"] == 6
     r = train(family, tmp_path / "full.pt", None, _tc(seed=3), resume=half, progress=False, cache_dir=False)
     assert _equal_weights(r.model, a)
+    # passing the same architecture again is fine (the stored one has the data's scale filled in)
+    r2 = train(family, None, TINY, _tc(seed=3), resume=half, progress=False, cache_dir=False)
+    assert _equal_weights(r2.model, a)
     assert r.curves["step"] == list(range(12))
     # resuming on other data or with another architecture is refused
     other = bent_family(16, seed=1, level=1)
@@ -153,7 +159,6 @@ def test_train_config_schedule_and_validation():
 
 
 def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
-    pytest.importorskip("pandas_nb.dataset")
     data = write_dataset_folder(family, tmp_path / "data")
     out = tmp_path / "cli.pt"
     rc = cli_main(["--data", str(data), "--out", str(out), "--steps", "6", "--preset", "tiny", "--seed", "1",
@@ -166,3 +171,34 @@ def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
     assert json.loads((tmp_path / "m.json").read_text())["test"]["n"] == len(family.split("test"))
     with pytest.raises(SystemExit):
         cli_main(["--data", str(data)])  # --out missing
+
+
+def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
+    """The checkpoint recipe runs the data_synth command, trains and records metrics (tiny sizes)."""
+    from pandas_nb import make_checkpoints as mc
+
+    recipe = {"n": 8, "seed": 0, "preset": "tiny", "model": {"lambda_j": 1.0},
+              "train": {"steps": 3, "batch_size": 2, "val_every": 3, "seed": 0}}
+    monkeypatch.setitem(mc.RECIPES, "hand", recipe)
+    assert mc.main(["--families", "hand", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
+                    "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
+    table = json.loads((tmp_path / "ck" / "metrics.json").read_text())
+    entry = table["hand"]
+    assert entry["dataset_command"] == "python -m data_synth make --family hand --n 8 --seed 0 --out DIR"
+    model = load_checkpoint(tmp_path / "ck" / "hand.pt", expected_fingerprint=entry["data_fingerprint"])
+    assert model.checkpoint_info["metrics"]["test"] == entry["test"]
+    assert entry["file_bytes"] < 5_000_000
+    assert 0 < entry["test_identity_baseline_rms_over_diag"] < 1
+
+
+def test_time_budget_stops_and_schedules_by_time(family):
+    tc = TrainConfig(steps=10**6, batch_size=2, lr=1e-3, warmup=2, val_every=10**6, time_budget=2.0,
+                     max_val_shapes=2)
+    res = train(family, None, TINY, tc, progress=False, cache_dir=False)
+    n = res.metrics["steps"]
+    assert 3 <= n < 10**6 and len(res.curves["loss"]) == n
+    lr = np.array(res.curves["lr"])
+    assert lr[2] == pytest.approx(1e-3, rel=0.2) and lr[-1] < 0.5e-3  # cosine over the budget
+    assert res.metrics["train_seconds"] < 2.0 + 5.0
+    with pytest.raises(ValueError, match="time_budget"):
+        TrainConfig(time_budget=-1)

@@ -19,8 +19,31 @@ from __future__ import annotations
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
-__all__ = ["JacobianGenerator"]
+__all__ = ["GroupNorm", "JacobianGenerator"]
+
+
+class GroupNorm(nn.Module):
+    """``nn.GroupNorm`` for (N, C) inputs, computed with ``layer_norm`` on (N, groups, C/groups).
+
+    Same maths and parameters (``weight``, ``bias`` of shape (C,)) as ``nn.GroupNorm(groups, C)``;
+    about 3x faster on CPU for the many-rows, few-channels inputs of a per-face MLP.
+    """
+
+    def __init__(self, groups: int, channels: int, eps: float = 1e-5):
+        super().__init__()
+        if channels % groups:
+            raise ValueError(f"GroupNorm: channels ({channels}) must be divisible by groups ({groups})")
+        self.groups, self.channels, self.eps = int(groups), int(channels), float(eps)
+        self.weight = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x):
+        n = x.shape[0]
+        y = F.layer_norm(x.reshape(n, self.groups, self.channels // self.groups), (self.channels // self.groups,),
+                         eps=self.eps)
+        return y.reshape(n, self.channels) * self.weight + self.bias
 
 
 class JacobianGenerator(nn.Module):
@@ -36,7 +59,7 @@ class JacobianGenerator(nn.Module):
         layers: list[nn.Module] = []
         c = self.local_dim + self.code_dim
         for _ in range(n_layers):
-            layers += [nn.Linear(c, width), nn.GroupNorm(groups, width), nn.ReLU()]
+            layers += [nn.Linear(c, width), GroupNorm(groups, width), nn.ReLU()]
             c = width
         self.hidden = nn.Sequential(*layers)
         self.out = nn.Linear(width, 9, bias=False)
@@ -48,6 +71,21 @@ class JacobianGenerator(nn.Module):
         lead = x.shape[:-1]
         return self.out(self.hidden(x.reshape(-1, x.shape[-1]))).reshape(*lead, 9)
 
+    def raw_shared(self, u: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``h(u, z)`` for one code per shape: ``z (..., r)`` -> (..., m, 9).
+
+        Same value as :meth:`raw` with ``z`` repeated on every face (up to round-off), cheaper: the
+        first layer ``W [u; z] + b`` is split into ``W_u u`` (computed once for all codes) plus
+        ``W_z z + b`` (once per code).
+        """
+        first = self.hidden[0]
+        l = self.local_dim
+        a = F.linear(u, first.weight[:, :l])  # (m, w)
+        c = F.linear(z, first.weight[:, l:], first.bias)  # (..., w)
+        x = a + c.unsqueeze(-2)  # (..., m, w)
+        lead = x.shape[:-1]
+        return self.out(self.hidden[1:](x.reshape(-1, x.shape[-1]))).reshape(*lead, 9)
+
     def forward(self, u: torch.Tensor, z: torch.Tensor, batched: bool = False) -> torch.Tensor:
         if u.ndim != 2 or u.shape[1] != self.local_dim:
             raise ValueError(f"JacobianGenerator: u must be (m, {self.local_dim}), got {tuple(u.shape)}")
@@ -56,14 +94,18 @@ class JacobianGenerator(nn.Module):
         if z.shape[-1] != self.code_dim:
             raise ValueError(f"JacobianGenerator: code must end with dimension {self.code_dim}, got {tuple(z.shape)}")
         want = 3 if batched else 2
+        zeros = torch.zeros(self.code_dim, dtype=u.dtype, device=u.device)
         if z.ndim == want - 1:  # same code on every face
-            z = z.unsqueeze(-2).expand(*z.shape[:-1], m, self.code_dim)
-        if z.ndim != want or z.shape[-2] != m:
+            h0 = self.raw_shared(u, zeros)
+            A = self.raw_shared(u, z) - h0
+            zero = (z == 0).all(dim=-1)[..., None, None]
+        elif z.ndim == want and z.shape[-2] == m:
+            h0 = self.raw(u, zeros.expand(m, self.code_dim))
+            A = self.raw(u, z) - h0
+            zero = (z == 0).all(dim=-1, keepdim=True)
+        else:
             shapes = "(B, r) or (B, m, r)" if batched else "(r,) or (m, r)"
             raise ValueError(f"JacobianGenerator: code must be {shapes} with m={m}, r={self.code_dim}; got {tuple(z.shape)}")
-        h0 = self.raw(u, torch.zeros(m, self.code_dim, dtype=u.dtype, device=u.device))
-        A = self.raw(u, z) - h0
-        zero = (z == 0).all(dim=-1, keepdim=True)
         A = torch.where(zero, torch.zeros_like(A), A)
         eye = torch.eye(3, dtype=u.dtype, device=u.device).reshape(9)
         return (eye + A).reshape(*A.shape[:-1], 3, 3)

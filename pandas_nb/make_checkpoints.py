@@ -1,0 +1,155 @@
+"""Rebuild the shipped pretrained checkpoints (``pandas_nb/checkpoints/{hand,body,face}.pt``).
+
+One documented command::
+
+    python -m pandas_nb.make_checkpoints --out pandas_nb/checkpoints
+
+For each family it (1) generates the dataset with ``python -m data_synth make --family F --n N
+--seed S`` (recorded in :data:`RECIPES`), (2) trains with :func:`pandas_nb.train.train`, (3) writes
+``F.pt`` and adds the family's entry (dataset command and fingerprint, settings, wall time,
+held-out metrics) to ``metrics.json`` beside it. Use ``--families hand`` for one family and
+``--threads 1`` on a busy machine (two OpenMP threads on two shared cores are much slower than one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .nn.model import PaNDaSConfig
+from .train import TrainConfig, checkpoint_dir, read_checkpoint, train
+
+__all__ = ["RECIPES", "make_checkpoint", "identity_baseline", "main"]
+
+#: dataset and training recipe of each shipped checkpoint
+RECIPES: dict[str, dict] = {
+    # "nproc": training processes (torchrun, 1 thread each, gloo); the hand recipe is the 10-minute
+    # two-core goal run of the closing note
+    "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 2,
+             "train": {"steps": 1700, "lr": 3e-3, "batch_size": 4, "val_every": 340, "seed": 0}},
+    "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
+             "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
+    "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
+             "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
+}
+
+
+def _dataset_command(family: str, recipe: dict, out: Path) -> list[str]:
+    return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(recipe["n"]),
+            "--seed", str(recipe["seed"]), "--out", str(out), "--quiet"]
+
+
+def make_checkpoint(family: str, out_dir, work_dir, recipe: dict | None = None, progress: bool = True,
+                    cache_dir=None) -> dict:
+    """Generate ``family``'s dataset in ``work_dir``, train, write ``out_dir/family.pt``; return its metrics entry."""
+    if family not in RECIPES and recipe is None:
+        raise ValueError(f"make_checkpoint: no recipe for family {family!r}; known: {sorted(RECIPES)}")
+    recipe = recipe or RECIPES[family]
+    out_dir, work_dir = Path(out_dir), Path(work_dir)
+    data = work_dir / f"{family}-n{recipe['n']}-seed{recipe['seed']}"
+    cmd = _dataset_command(family, recipe, data)
+    if not (data / "dataset.json").exists():
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                            os.environ.get("PYTHONPATH", "")])}
+        subprocess.run(cmd, check=True, env=env)
+    cfg = PaNDaSConfig.preset(recipe["preset"], **recipe.get("model", {}))
+    tc = TrainConfig(**recipe["train"])
+    out_path = out_dir / f"{family}.pt"
+    t0 = time.perf_counter()
+    nproc = int(recipe.get("nproc", 1))
+    if nproc > 1:
+        _train_torchrun(nproc, data, out_path, recipe, tc, progress, cache_dir)
+        metrics = read_checkpoint(out_path)["metrics"]
+    else:
+        metrics = train(data, out_path, cfg, tc, progress=progress, cache_dir=cache_dir).metrics
+    ck_size = out_path.stat().st_size
+    return {
+        "dataset_command": " ".join(["python"] + cmd[1:-3] + ["--out", "DIR"]),
+        "data_fingerprint": _fingerprint(data),
+        "preset": recipe["preset"], "model_overrides": recipe.get("model", {}), "train": tc.to_dict(),
+        "nproc": nproc, "steps_per_second": round(tc.steps / metrics["train_seconds"], 3),
+        "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(metrics["train_seconds"], 1),
+        "test": metrics.get("test"), "val": metrics.get("val"), "file_bytes": ck_size,
+        "test_identity_baseline_rms_over_diag": identity_baseline(data),
+    }
+
+
+_MODEL_FLAGS = {"aggregator": "--aggregator", "lambda_n": "--lambda-n", "lambda_j": "--lambda-j"}
+
+
+def _train_torchrun(nproc, data, out_path, recipe, tc: TrainConfig, progress, cache_dir) -> None:
+    """Run the ``train`` command under torchrun (one thread per process)."""
+    unknown = sorted(set(recipe.get("model", {})) - set(_MODEL_FLAGS))
+    if unknown:
+        raise ValueError(f"make_checkpoint: model settings {unknown} cannot be passed to the train command")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc),
+           "-m", "pandas_nb.train", "--data", str(data), "--out", str(out_path), "--preset", recipe["preset"],
+           "--steps", str(tc.steps), "--batch-size", str(tc.batch_size), "--lr", str(tc.lr),
+           "--val-every", str(tc.val_every), "--seed", str(tc.seed), "--threads", "1"]
+    for k, v in recipe.get("model", {}).items():
+        cmd += [_MODEL_FLAGS[k], str(v)]
+    if cache_dir is not None:
+        cmd += ["--cache-dir", str(cache_dir)]
+    if not progress:
+        cmd.append("--quiet")
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
+    subprocess.run(cmd, check=True, env=env)
+
+
+def identity_baseline(data, split: str = "test") -> float:
+    """Mean RMS/diag of the *source* (moved to each target's vertex mean) against the split's poses:
+    the error of a model that does nothing, to read the trained numbers against."""
+    from .dataset import load_dataset
+
+    ds = load_dataset(data) if isinstance(data, (str, os.PathLike)) else data
+    S = ds.V[ds.source_index]
+    errs = []
+    for i in ds.split(split):
+        T = ds.V[int(i)]
+        X = S - S.mean(0) + T.mean(0)
+        errs.append(float(((X - T) ** 2).sum(1).mean() ** 0.5 / ((T.max(0) - T.min(0)) ** 2).sum() ** 0.5))
+    return sum(errs) / max(len(errs), 1)
+
+
+def _fingerprint(data: Path) -> str:
+    from .dataset import load_dataset
+
+    return load_dataset(data).fingerprint
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pandas_nb.make_checkpoints [--families ...] [--out DIR] [--work DIR] [--threads K]``."""
+    p = argparse.ArgumentParser(prog="python -m pandas_nb.make_checkpoints", description=__doc__.split("\n\n")[0])
+    p.add_argument("--families", nargs="+", default=list(RECIPES), choices=sorted(RECIPES))
+    p.add_argument("--out", default=str(checkpoint_dir()), help="where the .pt files and metrics.json go")
+    p.add_argument("--work", default="runs/checkpoint-data", help="folder for the generated datasets")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--cache-dir", default=None, help="operator cache folder")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    if args.threads > 0:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics_path = out / "metrics.json"
+    table = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    for family in args.families:
+        entry = make_checkpoint(family, out, args.work, progress=not args.quiet, cache_dir=args.cache_dir)
+        table[family] = entry
+        metrics_path.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
+        t = entry["test"] or {}
+        print(f"{family}: test RMS/diag {t.get('rms_over_diag_mean', float('nan')):.4%} "
+              f"in {entry['wall_seconds']:.0f} s -> {out / (family + '.pt')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
