@@ -33,8 +33,10 @@ def test_endpoints(setup):
     np.testing.assert_allclose(frames[0], V, rtol=0, atol=1e-10)
     with torch.no_grad():
         X_fwd = model.forward(ctx_S, ctx_T).numpy()
-    np.testing.assert_allclose(frames[1], X_fwd, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(ip.reconstruct(model, ctx_S, ctx_T), X_fwd, rtol=0, atol=1e-12)
+    # the frame runs the float32 generator on its own batch of faces, forward() on all faces with a
+    # shared-code first layer: the two agree to float32 round-off (the source itself is exact, above)
+    np.testing.assert_allclose(frames[1], X_fwd, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(ip.reconstruct(model, ctx_S, ctx_T), X_fwd, rtol=0, atol=1e-6)
     assert np.abs(frames[1] - V).max() > 0.01  # the random model does deform
     # an all-zero mask at t = 1 is the source, and so is a target equal to the source
     zero = ip.interpolate(model, ctx_S, ctx_T, [1.0], mask=np.zeros(len(F)))
