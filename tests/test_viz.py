@@ -369,3 +369,23 @@ def test_jacobian_mix_regions_and_masked_interpolation(sphere):
     assert np.allclose(interp(np.ones(len(F))), interp(1.0) - interp(1.0).mean(0) + V.mean(0), atol=1e-8)
     with pytest.raises(ValueError, match="per-face t"):
         interp(np.ones(3))
+
+
+def test_plot_curves_draws_both_panels_and_checks_input():
+    import io
+
+    from matplotlib.image import imread
+
+    from pandas_nb.viz.static import plot_curves
+
+    curves = {"step": list(range(50)), "loss": list(np.exp(-np.arange(50) / 10.0)),
+              "val_step": [10, 30, 49], "val_rms_over_diag": [0.05, 0.02, 0.01]}
+    img = imread(io.BytesIO(plot_curves(curves)))
+    one = imread(io.BytesIO(plot_curves({"step": curves["step"], "loss": curves["loss"]})))
+    assert img.shape[1] == one.shape[1]  # same width, two panels in it
+    drawn = (np.abs(img[..., :3] - 1.0).sum(-1) > 0.1).mean()
+    assert 0.02 < drawn < 0.6
+    with pytest.raises(ValueError, match="need a 'loss' entry"):
+        plot_curves({"step": [0]})
+    with pytest.raises(ValueError, match="equal length"):
+        plot_curves({"step": [0, 1], "loss": [1.0]})

@@ -5,14 +5,14 @@
 - :class:`MaskEditor`: parts by checkbox, a geodesic ball by picking, soft falloff -> per-face mask.
 - :class:`PoseMixer`: region -> target pose dropdowns.
 - :class:`CodeExplorer`: sliders along PCA directions of the code.
-- :mod:`pandas_nb.viz.static`: ``render`` / ``render_row`` -> PNG bytes.
+- :mod:`pandas_nb.viz.static`: ``render`` / ``render_row`` / ``plot_curves`` -> PNG bytes.
 """
 from .explorer import CodeExplorer, pca
 from .mask import GeodesicDistance, MaskEditor, part_mask
 from .mixer import PoseMixer
 from .player import InterpolationPlayer
-from .static import render, render_row
+from .static import plot_curves, render, render_row
 from .viewer import Row, Viewer, plot, plot_row
 
-__all__ = ["plot", "plot_row", "Viewer", "Row", "render", "render_row", "InterpolationPlayer",
+__all__ = ["plot", "plot_row", "Viewer", "Row", "render", "render_row", "plot_curves", "InterpolationPlayer",
            "MaskEditor", "GeodesicDistance", "PoseMixer", "CodeExplorer", "pca", "part_mask"]

@@ -159,3 +159,39 @@ def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, backg
         ax.set_xlim(cx - half, cx + half)
         ax.set_ylim(cy - half, cy + half)
     return _png(fig, dpi)
+
+
+def plot_curves(curves, *, size=(7.0, 3.2), dpi=100, log=True, title=None):
+    """PNG bytes of training curves: the training loss per step and, when present, the validation
+    RMS error over the bounding-box diagonal (in %) per validation step.
+
+    Args:
+        curves: dict with ``"step"`` and ``"loss"`` lists (as stored by :func:`pandas_nb.train.train`
+            and in checkpoints), optionally ``"val_step"`` and ``"val_rms_over_diag"``.
+        log: logarithmic loss axis.
+    """
+    for key in ("step", "loss"):
+        if key not in curves:
+            raise ValueError(f"plot_curves: curves need a {key!r} entry, got keys {sorted(curves)}")
+    if len(curves["step"]) != len(curves["loss"]) or len(curves["step"]) == 0:
+        raise ValueError("plot_curves: 'step' and 'loss' must be non-empty and of equal length")
+    from matplotlib.figure import Figure
+
+    has_val = len(curves.get("val_step", ())) > 0
+    fig = Figure(figsize=size, dpi=dpi, facecolor="white")
+    axes = [fig.add_subplot(1, 2 if has_val else 1, i + 1) for i in range(2 if has_val else 1)]
+    axes[0].plot(curves["step"], curves["loss"], lw=1.0, color="tab:blue")
+    axes[0].set_xlabel("step")
+    axes[0].set_ylabel("training loss")
+    if log:
+        axes[0].set_yscale("log")
+    if has_val:
+        axes[1].plot(curves["val_step"], 100 * np.asarray(curves["val_rms_over_diag"]), "o-", color="tab:orange")
+        axes[1].set_xlabel("step")
+        axes[1].set_ylabel("validation RMS / diagonal (%)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _png(fig, dpi)
