@@ -1,7 +1,7 @@
 """Real-browser test of the widget notebooks: JupyterLab + headless Chromium through Playwright.
 
-For every notebook under ``notebooks/`` that displays widgets (it imports ``pandas_nb.viz`` or has
-widget outputs) the test opens it in JupyterLab, runs all cells and asserts that
+For every notebook under ``notebooks/`` that displays widgets (a code cell calls an interactive viewer
+``viz.plot(...)``, ``viz.MaskEditor(...)``, ... or an output holds a widget view) the test opens it in JupyterLab, runs all cells and asserts that
 
 - no cell raised and no output shows a widget error ("Click to show javascript error", "Error
   displaying widget"), and the browser console has no error from our code (widgets, three.js),
@@ -25,6 +25,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -54,13 +55,22 @@ DRAWN_FRACTION = 0.05      # a view must colour at least this fraction of its pi
 CHANGED_FRACTION = 0.005   # a slider move must change at least this fraction of some view's pixels
 
 
+#: the interactive viewers of pandas_nb.viz (static PNG renderers do not count)
+WIDGET_FACTORIES = ("plot", "plot_row", "Viewer", "Row", "InterpolationPlayer", "MaskEditor", "PoseMixer",
+                    "CodeExplorer")
+_WIDGET_CALL = re.compile(r"\bviz\.(?:%s)\(" % "|".join(WIDGET_FACTORIES))
+
+
 def widget_notebooks():
-    """Notebooks under notebooks/ that display widgets (import pandas_nb.viz or hold widget outputs)."""
+    """Notebooks under notebooks/ that display widgets: a code cell calls one of the interactive
+    viewers as ``viz.<name>(`` (the course imports ``from pandas_nb import viz``), or an output
+    holds a widget view."""
     found = []
     for path in sorted((REPO / "notebooks").glob("*.ipynb")):
-        text = path.read_text(encoding="utf-8")
-        if "pandas_nb.viz" in text or "from pandas_nb import viz" in text or \
-                "application/vnd.jupyter.widget-view+json" in text:
+        nb = json.loads(path.read_text(encoding="utf-8"))
+        code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+        outputs = json.dumps([c.get("outputs", []) for c in nb["cells"]])
+        if _WIDGET_CALL.search(code) or "application/vnd.jupyter.widget-view+json" in outputs:
             found.append(path)
     return found
 
