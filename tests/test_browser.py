@@ -1,7 +1,8 @@
 """Real-browser test of the widget notebooks: JupyterLab + headless Chromium through Playwright.
 
-For every notebook under ``notebooks/`` that displays widgets (a code cell calls an interactive viewer
-``viz.plot(...)``, ``viz.MaskEditor(...)``, ... or an output holds a widget view) the test opens it in JupyterLab, runs all cells and asserts that
+For every notebook under ``notebooks/`` that displays widgets (a code cell calls an interactive
+viewer, ``viz.plot(...)``, ``viz.MaskEditor(...)``, ..., or an output holds a widget view) the test
+opens it in JupyterLab, runs all cells and asserts that
 
 - no cell raised and no output shows a widget error ("Click to show javascript error", "Error
   displaying widget"), and the browser console has no error from our code (widgets, three.js),
