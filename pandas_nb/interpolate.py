@@ -29,8 +29,10 @@ reference; both agree to float32 round-off, see the tests).
 **Scans.** A target may have any connectivity: its code is computed by the encoder on its own
 mesh (``model.prepare(V_scan, F_scan)``); only the source's connectivity is used for the output.
 
-**Translation.** Every frame keeps the vertex mean of each connected component of the source
-(the convention of :mod:`pandas_nb.poisson`).
+**Translation.** Where a mask leaves part of the shape untouched (vertices none of whose faces
+gets a non-zero code), those vertices keep their source mean, so a local edit does not shift the
+rest of the shape; a connected component that the code touches everywhere keeps its source vertex
+mean (the ``anchor`` and default conventions of :mod:`pandas_nb.poisson`).
 
 Arrays: inputs may be numpy or torch; outputs are numpy ``float64`` (vertex positions ``(n, 3)``
 or ``(K, n, 3)``, Jacobians ``(m, 3, 3)``), codes numpy ``float64`` ``(r,)`` / ``(N, r)``.
@@ -56,6 +58,7 @@ import numpy as np
 import torch
 
 from .masks import validate_mask, validate_masks
+from .poisson import untouched_vertices
 
 __all__ = [
     "as_context",
@@ -236,11 +239,21 @@ class Interpolator:
         return M[:, None] * (z if z.dim() == 2 else z[None, :])
 
     def _decode(self, Z: torch.Tensor):
-        """Vertices and Jacobians for codes ``Z`` (B, r) or (B, m, r): numpy (B, n, 3), (B, m, 3, 3)."""
+        """Vertices and Jacobians for codes ``Z`` (B, r) or (B, m, r): numpy (B, n, 3), (B, m, 3, 3).
+
+        Translation: the vertices that no face with a non-zero code touches keep their source
+        mean (per connected component; see the module docstring)."""
         m = self.n_faces
+        if Z.dim() == 3:
+            anchor = untouched_vertices(self.ctx_S.F, _to_numpy((Z != 0).any(dim=-1)), self.n_vertices)
+        else:
+            anchor = None  # one code on every face: every face is touched (or none, when z = 0)
         if not self.fast:
             X, J = self.model.decode_batch(self.ctx_S, Z, u=self.u)
-            return _to_numpy(X), _to_numpy(J)
+            X = _to_numpy(X)
+            if anchor is not None:
+                X = self.ctx_S.solver.anchor_translation(X.copy(), anchor)
+            return X, _to_numpy(J)
         B = Z.shape[0]
         if Z.dim() == 2:
             Z = Z[:, None, :].expand(B, m, Z.shape[-1])
@@ -252,7 +265,7 @@ class Interpolator:
             J[:, active.cpu().numpy()] = _to_numpy((self._eye + A).reshape(B, -1, 3, 3))
         if not np.all(np.isfinite(J)):
             raise ValueError("the generator returned NaN/inf Jacobians (a code far outside the training range?)")
-        return self.ctx_S.solver.solve(J), J
+        return self.ctx_S.solver.solve(J, anchor=anchor), J
 
     def frame(self, t: float, mask=None, return_jacobians: bool = False):
         """One frame ``gamma(t)``.

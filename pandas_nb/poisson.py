@@ -19,7 +19,8 @@ functions of each connected component, i.e. translation.
 Translation handling (used everywhere in the package): one vertex per connected component (its
 lowest-index vertex) is pinned while solving, which makes the reduced matrix positive definite and
 lets it be factored once by a sparse Cholesky. Afterwards each component is translated so that its
-vertex mean equals the source's (the default) or the ``centroids`` you pass. The solution is exact
+vertex mean equals the source's (the default) or the ``centroids`` you pass; for local edits,
+``anchor=`` instead keeps the mean of a set of vertices (the untouched region) where it was. The solution is exact
 up to these translations: ``solve(jacobians(X), centroids=component means of X) == X``.
 
 The factor is float64; :meth:`PoissonSolver.solve_torch` is differentiable and its backward pass
@@ -44,7 +45,7 @@ import torch
 from .mesh import as_mesh_arrays, connected_components, face_areas, validate_mesh
 from .operators import gradient_operator
 
-__all__ = ["PoissonSolver", "jacobians_from_vertices", "vertices_from_jacobians"]
+__all__ = ["PoissonSolver", "untouched_vertices", "jacobians_from_vertices", "vertices_from_jacobians"]
 
 
 class _Factor:
@@ -193,11 +194,19 @@ class PoissonSolver:
             f"(one per connected component), got {c.shape}"
         )
 
-    def solve(self, J, centroids=None) -> np.ndarray:
+    def solve(self, J, centroids=None, anchor=None) -> np.ndarray:
         """Vertices whose Jacobians best fit ``J`` ((m, 3, 3) or (B, m, 3, 3)); one solve for all B.
 
-        Returns (n, 3) or (B, n, 3) float64; each component's vertex mean equals the source's, or
-        ``centroids`` ((C, 3) or (B, C, 3)) when given.
+        Args:
+            J: Jacobians.
+            centroids: (C, 3) or (B, C, 3) vertex means of the components of the result
+                (default: the source's).
+            anchor: optional (n,) or (B, n) boolean vertex mask. A component that holds anchor
+                vertices is translated so that their mean stays where it is in the source (e.g. the
+                region a local edit leaves untouched, see :func:`untouched_vertices`); components
+                without anchor vertices follow ``centroids``.
+
+        Returns (n, 3) or (B, n, 3) float64.
         """
         J = np.asarray(J, dtype=np.float64)
         batched = self._check_J(J)
@@ -210,8 +219,31 @@ class PoissonSolver:
         means = (self._mean @ X).reshape(self.n_components, B, 3).transpose(1, 0, 2)
         X = X.reshape(self.n, B, 3).transpose(1, 0, 2)
         X = X + (self._target_centroids(centroids, B) - means)[:, self.component_labels]
+        if anchor is not None:
+            X = self.anchor_translation(X, anchor)
         X = np.ascontiguousarray(X)
         return X if batched else X[0]
+
+    def anchor_translation(self, X: np.ndarray, anchor) -> np.ndarray:
+        """Translate (in place) each component of each ``X[b]`` ((B, n, 3)) holding anchor vertices so
+        that their mean is the source's; see :meth:`solve`. Returns ``X``."""
+        A = np.asarray(anchor)
+        if A.dtype != bool or A.shape[-1:] != (self.n,) or A.ndim not in (1, 2):
+            raise ValueError(f"anchor must be a boolean (n,) or (B, n) vertex mask with n={self.n}, got "
+                             f"{A.dtype} {A.shape}")
+        A = np.broadcast_to(A, (X.shape[0], self.n))
+        C, lab = self.n_components, self.component_labels
+        for b in range(X.shape[0]):
+            sel = A[b]
+            count = np.bincount(lab[sel], minlength=C)
+            if not count.any():
+                continue
+            shift = np.zeros((C, 3))
+            for k in range(3):
+                d = np.bincount(lab[sel], weights=self.V[sel, k] - X[b, sel, k], minlength=C)
+                shift[:, k] = np.divide(d, count, out=np.zeros(C), where=count > 0)
+            X[b] += shift[lab]
+        return X
 
     # ------------------------------------------------------------------------------ torch path
 
@@ -283,6 +315,28 @@ class PoissonSolver:
         X = X + (target - means)[:, ops["labels"]]
         X = X.to(J.dtype)
         return X if batched else X[0]
+
+
+def untouched_vertices(F, active_faces, n_vertices: int) -> np.ndarray:
+    """(n,) or (B, n) boolean: vertices none of whose incident faces is active.
+
+    Args:
+        F: (m, 3) faces. active_faces: (m,) or (B, m) boolean, e.g. the faces a mask gives a code.
+        n_vertices: n.
+
+    Such vertices make a natural ``anchor`` for :meth:`PoissonSolver.solve`: a local edit then
+    leaves the rest of the shape where it was instead of re-centring the whole component.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    act = np.asarray(active_faces, dtype=bool)
+    if act.shape[-1:] != (len(F),) or act.ndim not in (1, 2):
+        raise ValueError(f"active_faces must be (m,) or (B, m) with m={len(F)}, got {act.shape}")
+    act2 = act.reshape(-1, len(F))
+    touched = np.zeros((act2.shape[0], n_vertices), dtype=bool)
+    for b in range(act2.shape[0]):
+        touched[b, F[act2[b]].ravel()] = True
+    out = ~touched
+    return out if act.ndim == 2 else out[0]
 
 
 def jacobians_from_vertices(V, F, X) -> np.ndarray:

@@ -11,6 +11,7 @@ import torch
 
 from pandas_nb import interpolate as ip
 from pandas_nb.masks import geodesic_ball_mask, mask_from_vertices
+from pandas_nb.poisson import untouched_vertices
 from tests._interp_fixtures import deform, random_model, sphere
 
 EYE = np.eye(3)
@@ -70,14 +71,31 @@ def test_fast_path_matches_model_decode(setup):
     np.testing.assert_allclose(fast.frames(ts), ref.frames(ts), rtol=0, atol=1e-6)
     for m_ in (None, np.ones(len(F))):
         Xf, Jf = fast.frame(0.7, mask=m_, return_jacobians=True)
+        code = fast.code_at(0.7, m_)
         with torch.no_grad():
-            Xm, Jm = model.decode(ctx_S, torch.as_tensor(fast.code_at(0.7, m_)), u=fast.u)
+            Xm, Jm = model.decode(ctx_S, torch.as_tensor(code), u=fast.u)
+        # model.decode keeps the source's centroid; the interpolator anchors the untouched region
+        anchor = untouched_vertices(F, (code != 0).any(-1).numpy(), len(V))
+        Xm = ctx_S.solver.anchor_translation(Xm.double().numpy()[None].copy(), anchor)[0]
         np.testing.assert_allclose(Jf, Jm.double().numpy(), rtol=0, atol=1e-6)
-        np.testing.assert_allclose(Xf, Xm.numpy(), rtol=0, atol=1e-6)
+        np.testing.assert_allclose(Xf, Xm, rtol=0, atol=1e-6)
     Z = ip.mix_codes(ip.encode(model, ctx_S, [ctx_T, ctx_T2]), np.stack([mask, 1 - mask]))
     np.testing.assert_allclose(ip.Interpolator(model, ctx_S, code=Z).frames([0.5, 1.0]),
                                ip.Interpolator(model, ctx_S, code=Z, fast=False).frames([0.5, 1.0]),
                                rtol=0, atol=1e-6)
+
+
+def test_a_local_edit_leaves_the_untouched_region_in_place(setup):
+    model, V, F, ctx_S, ctx_T, _ = setup
+    mask = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 2] > 0.5), rule="max")
+    interp = ip.Interpolator(model, ctx_S, ctx_T, mask=mask)
+    anchor = untouched_vertices(F, mask > 0, len(V))
+    assert 0 < anchor.sum() < len(V)
+    for t in (0.3, 1.0):
+        X = interp.frame(t)
+        np.testing.assert_allclose((X - V)[anchor].mean(0), 0, atol=1e-12)
+        assert np.linalg.norm(X - V, axis=1)[~anchor].max() > 1e-3  # the masked region does move
+    np.testing.assert_allclose(interp.frames([0.3, 1.0])[1], interp.frame(1.0), atol=1e-9)
 
 
 def test_binary_mask_keeps_identity_off_the_mask(setup):

@@ -177,3 +177,34 @@ def test_one_shot_helpers():
     X = random_pose(V, 7)
     Xr = vertices_from_jacobians(V, F, jacobians_from_vertices(V, F, X))
     np.testing.assert_allclose(Xr - Xr.mean(0), X - X.mean(0), atol=1e-10)
+
+
+def test_anchor_keeps_the_untouched_region_in_place():
+    from pandas_nb.poisson import untouched_vertices
+
+    V, F = MESHES["components"]()
+    solver = PoissonSolver(V, F)
+    J = solver.jacobians(V).copy()
+    n1 = int((solver.component_labels == 0).sum())
+    # edit: stretch the faces of the first component that lie in x > 0.3 (the rest keeps identity)
+    active = (solver.component_labels[F[:, 0]] == 0) & (V[F].mean(1)[:, 0] > 0.3)
+    J[active] = J[active] @ np.diag([1.6, 1.0, 1.0])
+    anchor = untouched_vertices(F, active, len(V))
+    assert anchor[:n1].any() and not anchor[:n1].all() and anchor[n1:].all()
+    X = solver.solve(J, anchor=anchor)
+    np.testing.assert_allclose((X - V)[anchor & (solver.component_labels == 0)].mean(0), 0, atol=1e-12)
+    X_default = solver.solve(J)
+    # the anchored result is the default one moved by one translation per component
+    d = X - X_default
+    assert np.abs(d[:n1] - d[0]).max() < 1e-9 and np.abs(d[n1:] - d[n1]).max() < 1e-9
+    # far from the edit the anchored shape barely moves, the re-centred one drifts
+    far = anchor & (V[:, 0] < -0.5) & (solver.component_labels == 0)
+    assert np.linalg.norm(X - V, axis=1)[far].mean() < 0.5 * np.linalg.norm(X_default - V, axis=1)[far].mean()
+    # batched anchors, and clear errors
+    Xb = solver.solve(np.stack([J, J]), anchor=np.stack([anchor, np.zeros(len(V), bool)]))
+    np.testing.assert_allclose(Xb[0], X, atol=1e-12)
+    np.testing.assert_allclose(Xb[1], X_default, atol=1e-12)
+    with pytest.raises(ValueError, match="boolean"):
+        solver.solve(J, anchor=anchor.astype(float))
+    with pytest.raises(ValueError, match="active_faces"):
+        untouched_vertices(F, active[:-1], len(V))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..poisson import untouched_vertices
 from .viewer import check_mesh
 
 
@@ -144,13 +145,11 @@ class JacobianMix:
         if scalar:       # one weight everywhere: centroids move linearly
             c = self._c0 + sum(float(w) * (self._polar.centroids[t] - self._c0) for t, w in weights.items())
             return self.solver.solve(J, centroids=c)
-        X = self.solver.solve(J)
         total = sum(np.broadcast_to(np.asarray(w, dtype=np.float64), (len(self.F),)) for w in weights.values())
-        touched = np.zeros(len(self.V_S), dtype=bool)
-        touched[np.unique(self.F[total > 0])] = True
-        anchor = ~touched
-        if anchor.any():
-            return X + (self.V_S[anchor].mean(0) - X[anchor].mean(0))
+        anchor = untouched_vertices(self.F, total > 0, len(self.V_S))
+        if anchor.any():  # a local edit: the untouched region keeps its place
+            return self.solver.solve(J, anchor=anchor)
+        X = self.solver.solve(J)
         mean_w = {t: float(np.mean(w)) for t, w in weights.items()}
         c = self._c0 + sum(w * (self._polar.centroids[t] - self._c0) for t, w in mean_w.items())
         return X + (c - self.solver.component_centroids(X))[self.solver.component_labels]
