@@ -21,18 +21,13 @@ def pca(codes, k=None):
 
     Returns:
         (mean (r,), directions (k, r) orthonormal rows, stddevs (k,) descending), float64;
-        stddevs use the unbiased 1 / (N - 1) normalisation.
+        stddevs use the unbiased 1 / (N - 1) normalisation. The arrays of
+        :meth:`pandas_nb.interpolate.CodeStats.fit`, which computes them.
     """
-    Z = np.asarray(codes, dtype=np.float64)
-    if Z.ndim != 2 or Z.shape[0] < 2:
-        raise ValueError(f"codes must have shape (N >= 2, r), got {Z.shape}")
-    kmax = min(Z.shape[0] - 1, Z.shape[1])
-    k = kmax if k is None else int(k)
-    if not 1 <= k <= kmax:
-        raise ValueError(f"k must be in 1..{kmax}, got {k}")
-    mean = Z.mean(axis=0)
-    _, s, Vt = np.linalg.svd(Z - mean, full_matrices=False)
-    return mean, Vt[:k], s[:k] / np.sqrt(Z.shape[0] - 1)
+    from ..interpolate import CodeStats
+
+    stats = CodeStats.fit(codes, k)
+    return stats.mean, stats.directions, stats.stddevs
 
 
 class CodeExplorer:
