@@ -23,8 +23,12 @@ Invariance to the eigenvectors' ambiguities (:func:`spectral_descriptor`):
   any orthogonal mix inside the group. The price: the descriptor jumps when two eigenvalues cross
   the tolerance (there the individual eigenvectors are unstable anyway).
 
-The magnitudes lose the relative sign between channels of one coefficient; that is the argued
-trade-off for exact invariance (the linear map after it sees ``s * C`` non-negative numbers).
+The magnitudes lose the relative sign between channels of one coefficient. The ``"gram"``
+descriptor (:func:`spectral_gram_descriptor`) keeps it: per eigenspace group, the channel Gram
+matrix ``mean_k p_k p_k^T`` is invariant to signs and to rotations inside the group, and its
+diagonal is the magnitude descriptor; it costs ``C (C + 1) / 2`` numbers per coefficient instead of
+``C``. (On the synthetic hand at 400 steps it reached 2.04% RMS/diag against 2.11% for the
+magnitudes; the ``cpu-fast`` preset uses it.)
 
 The alternatives used in the ablations are :class:`MeanPool` (area-weighted mean of ``b``) and
 :class:`MaxPool` (channel-wise max over faces); both are invariant to everything above but
