@@ -114,14 +114,14 @@ def diffusion_tensors(ops, F, k: int | None = None, dtype=torch.float32, device=
     k = K if k is None else int(k)
     if not 1 <= k <= K:
         raise ValueError(f"diffusion_tensors: k must be in [1, {K}] (eigenpairs available), got {k}")
-    t = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
+    t = lambda a: torch.tensor(np.asarray(a), dtype=dtype, device=device)  # noqa: E731
     return DiffusionTensors(
         mass=t(ops.mass),
         evals=t(ops.evals[:k]),
         evecs=t(ops.evecs[:, :k]),
         grad_x=sparse_to_torch(ops.grad_x, dtype, device),
         grad_y=sparse_to_torch(ops.grad_y, dtype, device),
-        faces=torch.as_tensor(np.asarray(F, dtype=np.int64), device=device),
+        faces=torch.tensor(np.asarray(F, dtype=np.int64), device=device),
     )
 
 

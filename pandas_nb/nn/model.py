@@ -260,7 +260,7 @@ class PaNDaS(nn.Module):
         dt = diffusion_tensors(ops, F, self.config.k_eig, dtype, device)
         A = face_areas(V, F)
         centroid = (ops.mass[:, None] * V).sum(0) / ops.mass.sum()
-        t = lambda a, d=dtype: torch.as_tensor(np.ascontiguousarray(a), dtype=d, device=device)  # noqa: E731
+        t = lambda a, d=dtype: torch.tensor(np.asarray(a), dtype=d, device=device)  # noqa: E731
         ctx = MeshContext(
             V=V, F=F, key=key,
             verts=t(V, torch.float64),
