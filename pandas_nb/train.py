@@ -456,8 +456,10 @@ def train(data, out=None, model_config: PaNDaSConfig | None = None, train_config
         metrics.update(ck["metrics"])
         metrics["train_seconds_before"] = metrics.get("train_seconds", 0.0)
     end = tc.steps if stop_after is None else min(tc.steps, int(stop_after))
-    bar = tqdm(range(start, end), desc="train", disable=not (progress and rank == 0), initial=start,
-               total=None if tc.time_budget > 0 else tc.steps)
+    steps = range(start, end)
+    # with a time budget the number of steps is not known: an iterator makes tqdm show count and rate
+    bar = tqdm(iter(steps) if tc.time_budget > 0 else steps, desc="train", disable=not (progress and rank == 0),
+               initial=start, total=None if tc.time_budget > 0 else tc.steps)
     budget_used = 0.0  # fraction of tc.time_budget spent, as rank 0 measured it (all ranks agree)
     t_loop = time.perf_counter()
     for step in bar:
