@@ -30,8 +30,11 @@ __all__ = ["RECIPES", "make_checkpoint", "identity_baseline", "main"]
 RECIPES: dict[str, dict] = {
     # "nproc": training processes (torchrun, 1 thread each, gloo); the hand recipe is the 10-minute
     # two-core goal run of the closing note
-    "hand": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 1700, "lr": 3e-3, "batch_size": 4, "val_every": 340, "seed": 0}},
+    # hand: the goal run, 10 minutes of two cores from scratch (the 540 s training budget plus
+    # data generation and operators); a time budget makes the step count depend on the machine
+    "hand": {"n": 1000, "seed": 0, "preset": "cpu-fast", "model": {}, "nproc": 2,
+             "train": {"steps": 1000000, "time_budget": 540.0, "lr": 3e-3, "batch_size": 4, "val_every": 500,
+                       "seed": 0}},
     "body": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
              "train": {"steps": 700, "lr": 3e-3, "batch_size": 6, "val_every": 175, "seed": 0}},
     "face": {"n": 200, "seed": 0, "preset": "cpu-fast", "model": {"spectral_descriptor": "magnitude"}, "nproc": 1,
@@ -72,7 +75,8 @@ def make_checkpoint(family: str, out_dir, work_dir, recipe: dict | None = None, 
         "dataset_command": " ".join(["python"] + cmd[1:-3] + ["--out", "DIR"]),
         "data_fingerprint": _fingerprint(data),
         "preset": recipe["preset"], "model_overrides": recipe.get("model", {}), "train": tc.to_dict(),
-        "nproc": nproc, "steps_per_second": round(tc.steps / metrics["train_seconds"], 3),
+        "nproc": nproc, "steps": metrics.get("steps", tc.steps),
+        "steps_per_second": round(metrics.get("steps", tc.steps) / metrics["train_seconds"], 3),
         "wall_seconds": round(time.perf_counter() - t0, 1), "train_seconds": round(metrics["train_seconds"], 1),
         "test": metrics.get("test"), "val": metrics.get("val"), "file_bytes": ck_size,
         "test_identity_baseline_rms_over_diag": identity_baseline(data),
@@ -91,6 +95,8 @@ def _train_torchrun(nproc, data, out_path, recipe, tc: TrainConfig, progress, ca
            "-m", "pandas_nb.train", "--data", str(data), "--out", str(out_path), "--preset", recipe["preset"],
            "--steps", str(tc.steps), "--batch-size", str(tc.batch_size), "--lr", str(tc.lr),
            "--val-every", str(tc.val_every), "--seed", str(tc.seed), "--threads", "1"]
+    if tc.time_budget > 0:
+        cmd += ["--time-budget", str(tc.time_budget)]
     for k, v in recipe.get("model", {}).items():
         cmd += [_MODEL_FLAGS[k], str(v)]
     if cache_dir is not None:

@@ -258,11 +258,14 @@ def compute_eigenbasis(V, F, k: int, max_tries: int = 4) -> Eigenbasis:
     else:
         # eigenvalues scale like 1/area; shift relative to that scale
         sigma = -1e-3 / area
+        # a fixed start vector: ARPACK's own random start depends on earlier calls in the process,
+        # which would make the result (at round-off level) depend on call order
+        v0 = np.random.default_rng(0).standard_normal(n)
         last_err: Exception | None = None
         for attempt in range(max_tries):
             try:
                 ncv = min(n, max(2 * k + 1, 20) + 10 * attempt)
-                evals, evecs = sla.eigsh(L, k=k, M=M, sigma=sigma, which="LM", ncv=ncv, tol=1e-10)
+                evals, evecs = sla.eigsh(L, k=k, M=M, sigma=sigma, which="LM", ncv=ncv, tol=1e-10, v0=v0)
                 break
             except (sla.ArpackNoConvergence, RuntimeError) as err:  # retry with another shift
                 last_err = err

@@ -239,3 +239,12 @@ def test_diffusion_operators_cached_round_trip(tmp_path):
         else:
             np.testing.assert_array_equal(x, y)
     np.testing.assert_allclose(a.mass, mass_matrix(V, F).diagonal())
+
+
+def test_eigenbasis_does_not_depend_on_earlier_calls():
+    V, F = blob(4)
+    first = compute_eigenbasis(V, F, 8)
+    compute_eigenbasis(*ellipsoid(4), 12)  # another solve in between
+    again = compute_eigenbasis(V, F, 8)
+    np.testing.assert_array_equal(first.evecs, again.evecs)
+    np.testing.assert_array_equal(first.evals, again.evals)
