@@ -1,8 +1,8 @@
 """Real-browser test of the widget notebooks: JupyterLab + headless Chromium through Playwright.
 
-For every notebook under ``notebooks/`` that displays widgets (a code cell calls an interactive
-viewer, ``viz.plot(...)``, ``viz.MaskEditor(...)``, ..., or an output holds a widget view) the test
-opens it in JupyterLab, runs all cells and asserts that
+For every notebook under ``notebooks/`` that displays 3D widgets (a code cell calls an interactive
+viewer, ``viz.plot(...)``, ``viz.MaskEditor(...)``, ...) the test opens it in JupyterLab, runs all
+cells and asserts that
 
 - no cell raised and no output shows a widget error ("Click to show javascript error", "Error
   displaying widget"), and the browser console has no error from our code (widgets, three.js),
@@ -63,15 +63,14 @@ _WIDGET_CALL = re.compile(r"\bviz\.(?:%s)\(" % "|".join(WIDGET_FACTORIES))
 
 
 def widget_notebooks():
-    """Notebooks under notebooks/ that display widgets: a code cell calls one of the interactive
-    viewers as ``viz.<name>(`` (the course imports ``from pandas_nb import viz``), or an output
-    holds a widget view."""
+    """Notebooks under notebooks/ that display 3D widgets: a code cell calls one of the interactive
+    viewers as ``viz.<name>(`` (the course imports ``from pandas_nb import viz``). Other widget
+    outputs, such as tqdm progress bars, do not make a notebook a widget notebook."""
     found = []
     for path in sorted((REPO / "notebooks").glob("*.ipynb")):
         nb = json.loads(path.read_text(encoding="utf-8"))
         code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
-        outputs = json.dumps([c.get("outputs", []) for c in nb["cells"]])
-        if _WIDGET_CALL.search(code) or "application/vnd.jupyter.widget-view+json" in outputs:
+        if _WIDGET_CALL.search(code):
             found.append(path)
     return found
 
