@@ -112,14 +112,11 @@ def identity_baseline(data, split: str = "test") -> float:
     """Mean RMS/diag of the *source* (moved to each target's vertex mean) against the split's poses:
     the error of a model that does nothing, to read the trained numbers against."""
     from .dataset import load_dataset
+    from .metrics import rms_over_diag
 
     ds = load_dataset(data) if isinstance(data, (str, os.PathLike)) else data
     S = ds.V[ds.source_index]
-    errs = []
-    for i in ds.split(split):
-        T = ds.V[int(i)]
-        X = S - S.mean(0) + T.mean(0)
-        errs.append(float(((X - T) ** 2).sum(1).mean() ** 0.5 / ((T.max(0) - T.min(0)) ** 2).sum() ** 0.5))
+    errs = [rms_over_diag(S, ds.V[int(i)], align="centroid") for i in ds.split(split)]
     return sum(errs) / max(len(errs), 1)
 
 

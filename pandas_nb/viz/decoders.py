@@ -28,13 +28,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh import face_normals
 from ..poisson import untouched_vertices
 from .viewer import check_mesh
-
-
-def _unit_normals(V, F):
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 def polar(J):
@@ -59,13 +55,13 @@ class _PolarTargets:
     def __init__(self, solver, V_S, F, targets):
         from scipy.spatial.transform import Rotation
 
-        nS = _unit_normals(V_S, F)
+        nS = face_normals(V_S, F)
         self.rotvec, self.stretch, self.centroids = {}, {}, {}
         for name, V_T in targets.items():
             V_T, _ = check_mesh(V_T, F)
             if V_T.shape != V_S.shape:
                 raise ValueError(f"target {name!r} must have shape {V_S.shape}, got {V_T.shape}")
-            J = solver.jacobians(V_T) + np.einsum("mi,mj->mij", _unit_normals(V_T, F), nS)
+            J = solver.jacobians(V_T) + np.einsum("mi,mj->mij", face_normals(V_T, F), nS)
             R, S = polar(J)
             self.rotvec[name] = Rotation.from_matrix(R).as_rotvec()
             self.stretch[name] = S - np.eye(3)

@@ -13,6 +13,7 @@ import io
 
 import numpy as np
 
+from ..mesh import face_normals
 from .camera import view_direction
 from .colors import resolve_colors
 
@@ -40,8 +41,7 @@ def shade(V, F, rgb, on, elev=15.0, azim=30.0, light=(-0.4, 0.6, 0.7), ambient=0
     right, up, d = _frame(elev, azim)
     l_world = np.asarray(light, dtype=np.float64) @ np.stack([right, up, d])
     l_world /= np.linalg.norm(l_world)
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    n = face_normals(V, F)  # zero on degenerate faces, which then get the ambient term only
     face_rgb = rgb[F].mean(axis=1) if on == "vertices" else rgb
     intensity = ambient + diffuse * np.abs(n @ l_world)
     return np.clip(face_rgb * intensity[:, None], 0.0, 1.0)
