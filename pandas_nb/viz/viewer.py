@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh import as_mesh_arrays
 from .camera import fit_camera, look_at_quaternion
 from .colors import resolve_colors
 
@@ -20,23 +21,13 @@ from .colors import resolve_colors
 def check_mesh(V, F):
     """Validate (n, 3) vertices and (m, 3) faces; return float64 and int64 copies.
 
+    The checks are :func:`pandas_nb.mesh.as_mesh_arrays` (shapes, dtypes, NaN/inf, index range).
+
     Raises:
-        ValueError: wrong shapes, non-finite vertices or face indices out of range.
+        ValueError: naming the problem.
     """
-    V = np.asarray(V)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
-        raise ValueError(f"V must have shape (n, 3) with n > 0, got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0:
-        raise ValueError(f"F must have shape (m, 3) with m > 0, got {F.shape}")
-    if F.dtype.kind not in "iu":
-        raise ValueError(f"F must hold integer vertex indices, got dtype {F.dtype}")
-    V = V.astype(np.float64)
-    if not np.all(np.isfinite(V)):
-        raise ValueError("V contains NaN or inf")
-    if F.min() < 0 or F.max() >= V.shape[0]:
-        raise ValueError(f"F indexes vertices outside 0..{V.shape[0] - 1} (min {F.min()}, max {F.max()})")
-    return V, F.astype(np.int64)
+    V, F = as_mesh_arrays(V, F)
+    return V.copy(), F.copy()
 
 
 def vertex_normals(V, F):
