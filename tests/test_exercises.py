@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import checks, lesson01, lesson02, lesson03, lesson04
+from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +101,40 @@ def test_lesson04(hand):
     assert pc2["rms difference"] < 0.3 * pc2["spread"]
     off = lesson04.without_diffusion(n_poses=2)
     assert off["g"] > 1e-3 and off["f"] > 1e-3
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from pandas_nb.checkpoint import load_checkpoint
+
+    return load_checkpoint("hand")
+
+
+@pytest.fixture(scope="module")
+def fist(hand):
+    return data_synth.sequence(hand, "fist", 2)[1][-1]
+
+
+def test_appendix_a1(hand, shipped, fist):
+    from pandas_nb import interpolate
+    from pandas_nb.baselines import JacobianInterpolation
+    from pandas_nb.viz import MaskEditor
+
+    V, F = hand.V, hand.F
+    m = appendix_a1.thumb_mask(hand)
+    assert graded(checks.thumb_mask, m, hand) and not graded(checks.thumb_mask, np.ones(len(V)), hand)
+    fingers = ["thumb", "index", "middle", "ring", "pinky"]
+    mix = interpolate.CodeMix(shipped, (V, F), {"fist": fist}, {f: hand.part_mask(f) for f in fingers})
+    learned = interpolate.Interpolator(shipped, (V, F), (fist, F))
+    gap = appendix_a1.fist_gap(mix, learned, hand)
+    assert 0 < gap["gap"] < 5 and gap["share_outside_fingers"] > 0.1 and gap["unaligned"] > 2 * gap["gap"]
+    assert graded(checks.fist_gap, gap["gap"], mix, learned, hand)
+    assert not graded(checks.fist_gap, gap["gap"] / 100, mix, learned, hand)
+    assert not graded(checks.fist_gap, gap["unaligned"], mix, learned, hand)
+    stats = interpolate.CodeStats.fit(np.random.default_rng(0).normal(size=(20, 6)))
+    code = appendix_a1.code_along(stats)
+    assert graded(checks.code_along, code, stats)
+    assert not graded(checks.code_along, stats.mean + 1.5 * stats.directions[0], stats)
+    editor = MaskEditor(V, F, center=0, radius=0.3)
+    stale = appendix_a1.unfollowed_player(editor, JacobianInterpolation(V, fist, F))
+    assert stale["stale"] > 1e-3 and stale["after_refresh"] < 1e-12

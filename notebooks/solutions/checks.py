@@ -193,3 +193,51 @@ def diffused_channel(my_diffused, model, ctx, c):
     if err < 1e-4:                       # the model computes in float32
         return True, f"relative error {err:.1e} (float32 round-off)"
     return False, f"relative error {err:.2e}; use t = max(learned time, 1e-8) and the mass-weighted projection"
+
+
+
+# ------------------------------------------------------------------ A1 widgets tour
+
+
+@exercise(1, "put the (m,) per-face mask of the thumb parts in my_thumb_mask")
+def thumb_mask(my_thumb_mask, hand):
+    from pandas_nb.masks import mask_from_parts
+
+    ref = mask_from_parts(hand.F, hand.labels, hand.part_groups["thumb"], hand.part_names)
+    got = np.asarray(my_thumb_mask, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape} (one value per face, not per vertex)"
+    err = np.abs(got - ref).max()
+    if err < 1e-9:
+        return True, f"{int((ref > 0).sum())} faces touched, mean value {ref.mean():.3f}"
+    return False, f"max difference {err:.3f}; the thumb is the parts {hand.part_groups['thumb']}"
+
+
+@exercise(2, "put the RMS gap (% of the diagonal, centroids aligned) in my_fist_gap")
+def fist_gap(my_fist_gap, mix, learned, hand):
+    from .appendix_a1 import fist_gap as solution
+
+    ref = solution(mix, learned, hand)
+    got = float(my_fist_gap)
+    if abs(got - ref["gap"]) < 1e-3 * ref["gap"]:
+        return True, f"{got:.2f}% of the diagonal: the fingers' masks do not cover the palm"
+    if abs(got - ref["unaligned"]) < 1e-3 * ref["unaligned"]:
+        return False, (f"{got:.2f}% includes the translation: the whole-shape decode keeps the mean of all vertices, "
+                       "the mix the mean of the untouched ones; use align='centroid'")
+    if abs(got - ref["gap"] / 100) < 1e-3 * ref["gap"] / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref['gap']:.3f} (align='centroid', diag = the source's diagonal)"
+
+
+@exercise(3, "put the (r,) code at +1.5 sigma along direction 1 in my_code")
+def code_along(my_code, stats):
+    ref = stats.mean + 1.5 * stats.stddevs[0] * stats.directions[0]
+    got = np.asarray(my_code, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape}"
+    err = np.abs(got - ref).max() / np.abs(ref).max()
+    if err < 1e-9:
+        return True, f"relative error {err:.1e}: stats.along(0, [1.5])[0] gives the same"
+    if np.abs(got - (stats.mean + 1.5 * stats.directions[0])).max() < 1e-9 * np.abs(ref).max():
+        return False, "the slider counts standard deviations: multiply the direction by 1.5 sigma_1"
+    return False, f"relative error {err:.2e}; the code is mean + s sigma_1 d_1"
