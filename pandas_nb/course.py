@@ -46,7 +46,6 @@ class CourseSizes:
         identities: sources (identities) of the several-identity dataset of ``05``.
         identity_poses: shapes of that dataset (rest poses included).
         identity_steps: optimiser steps of the several-identity run of ``05``.
-        test_poses: unseen poses the shipped checkpoint is scored on in ``05`` (a fresh seed).
     """
 
     player_steps: int
@@ -57,7 +56,6 @@ class CourseSizes:
     identities: int
     identity_poses: int
     identity_steps: int
-    test_poses: int
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -73,11 +71,11 @@ class CourseSizes:
 
 #: the reader's sizes: each notebook runs in a few minutes on two CPU cores
 FULL = CourseSizes(player_steps=21, code_poses=240, probe_poses=60, train_poses=400, train_steps=150,
-                   identities=4, identity_poses=240, identity_steps=150, test_poses=100)
+                   identities=4, identity_poses=240, identity_steps=150)
 
 #: the short-run sizes of ``PANDAS_NB_FAST=1``: every cell runs, the numbers mean little
 SHORT = CourseSizes(player_steps=5, code_poses=24, probe_poses=8, train_poses=24, train_steps=6,
-                    identities=2, identity_poses=12, identity_steps=6, test_poses=8)
+                    identities=2, identity_poses=12, identity_steps=6)
 
 
 def course_sizes(fast: bool | None = None) -> CourseSizes:
