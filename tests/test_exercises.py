@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04
+from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson06
 
 
 @pytest.fixture(scope="module")
@@ -113,6 +113,36 @@ def shipped():
 @pytest.fixture(scope="module")
 def fist(hand):
     return data_synth.sequence(hand, "fist", 2)[1][-1]
+
+
+def test_lesson06(hand, shipped, fist):
+    import tempfile
+
+    from pandas_nb import interpolate, masks
+    from pandas_nb.dataset import load_dataset
+    from pandas_nb.metrics import interior_edges, dihedral_angle_changes
+
+    V, F = hand.V, hand.F
+    learned = interpolate.Interpolator(shipped, (V, F), (fist, F))
+    soft = masks.geodesic_ball_mask(V, F, 0, 0.2, falloff=0.3)
+    gap = lesson06.clock_gap(learned, soft)
+    assert gap < 1e-4
+    assert graded(checks.clock_gap, gap, learned, soft) and not graded(checks.clock_gap, 0.1, learned, soft)
+    ds = load_dataset(data_synth.make_dataset("hand", n=40, seed=1, out=tempfile.mkdtemp(), progress=False))
+    err = lesson06.error_without_wrist(shipped, ds, hand, 1)
+    assert err["wrist at rest"] < err["as is"]
+    assert graded(checks.error_without_wrist, err["wrist at rest"], shipped, ds, hand)
+    assert not graded(checks.error_without_wrist, err["as is"], shipped, ds, hand)
+    E, edge_faces = interior_edges(F)
+    binary = masks.geodesic_ball_mask(V, F, 0, 0.2, rule="max")
+    change = dihedral_angle_changes(learned.frame(1.0, mask=binary), V, F)
+    band = np.ones(len(E), bool)
+    n = lesson06.crease_faces(change, edge_faces, band)
+    assert n >= 2
+    assert graded(checks.crease_faces, n, change, edge_faces, band) and not graded(checks.crease_faces, n + 5, change, edge_faces, band)
+    d = masks.geodesic_distance(V, F, 0) / np.linalg.norm(np.ptp(V, axis=0))
+    loc = lesson06.locality_by_radius(learned, d, F, len(V), radii=(0.1, 0.3))
+    assert all(0 <= v < 1 for v in loc.values())
 
 
 def test_appendix_a1(hand, shipped, fist):

@@ -241,3 +241,48 @@ def code_along(my_code, stats):
     if np.abs(got - (stats.mean + 1.5 * stats.directions[0])).max() < 1e-9 * np.abs(ref).max():
         return False, "the slider counts standard deviations: multiply the direction by 1.5 sigma_1"
     return False, f"relative error {err:.2e}; the code is mean + s sigma_1 d_1"
+
+
+# ------------------------------------------------------------------ 06 masked interpolation
+
+
+@exercise(1, "put the largest |J difference| of your soft face in my_clock_gap")
+def clock_gap(my_clock_gap, learned, soft_mask):
+    got = float(my_clock_gap)
+    if not np.isfinite(got) or got < 0:
+        return False, f"{got} is not a distance"
+    if got < 1e-4:
+        return True, f"{got:.1e}: the face's Jacobian at t = 1 under the mask is the whole shape's at t = M_j (float32 round-off)"
+    j = int(np.argmin(np.abs(soft_mask - 0.5)))
+    _, J_soft = learned.frame(1.0, mask=soft_mask, return_jacobians=True)
+    _, J_t = learned.frame(float(soft_mask[j]), mask=np.ones(len(soft_mask)), return_jacobians=True)
+    return False, (f"{got:.2e} is too large (face {j}: {np.abs(J_soft[j] - J_t[j]).max():.1e}); "
+                   "compare the same face, at t = M_j with the full mask (np.ones), not the soft one")
+
+
+@exercise(2, "put the error (% of the diagonal) of the thumb's partial pose with the wrist at rest in my_error")
+def error_without_wrist(my_error, model, ds, hand):
+    from .lesson06 import error_without_wrist as solution
+
+    ref = solution(model, ds, hand, 1)["wrist at rest"]
+    got = float(my_error)
+    if abs(got - ref) < 1e-3 * ref + 1e-6:
+        return True, f"{got:.2f}% of the diagonal"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, (f"{got:.3f}, expected about {ref:.3f}: the target's parameters with wrist_flex and wrist_abd "
+                   "set to 0, posed, encoded, decoded under the partial's mask at t = 1")
+
+
+@exercise(3, "put the number of faces with an edge creased above half of the largest crease in my_crease_faces")
+def crease_faces(my_crease_faces, change, edge_faces, band):
+    top = change[band].max()
+    strong = band & (change > 0.5 * top)
+    ref = len(np.unique(edge_faces[strong]))
+    got = int(my_crease_faces)
+    if got == ref:
+        return True, f"{ref} faces share the {int(strong.sum())} most creased edges of the band"
+    every = len(np.unique(edge_faces[change > 0.5 * change.max()]))
+    if got == every and every != ref:
+        return False, f"{got} counts edges outside the seam band too (the knuckles fold by themselves); use band"
+    return False, f"{got}, expected {ref}: faces of the band's edges whose change exceeds half of the band's largest"
