@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson06
+from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson06, lesson07
 
 
 @pytest.fixture(scope="module")
@@ -143,6 +143,35 @@ def test_lesson06(hand, shipped, fist):
     d = masks.geodesic_distance(V, F, 0) / np.linalg.norm(np.ptp(V, axis=0))
     loc = lesson06.locality_by_radius(learned, d, F, len(V), radii=(0.1, 0.3))
     assert all(0 <= v < 1 for v in loc.values())
+
+
+def test_lesson07(hand, shipped):
+    from pandas_nb import interpolate, masks
+
+    V, F = hand.V, hand.F
+    fingers, thumb, wrist = hand.dof_mask("fingers"), hand.dof_mask("thumb"), hand.dof_mask("palm")
+    regions = np.stack([masks.mask_from_parts(F, hand.labels, hand.part_groups[g], hand.part_names) for g in ("fingers", "thumb")])
+    q_A, q_B = np.where(wrist, 0.0, data_synth.sample_poses(hand, 2, np.random.default_rng(7)))
+    T_A, T_B = hand.pose(q_A), hand.pose(q_B)
+    exact = hand.pose(np.where(fingers, q_A, np.where(thumb, q_B, 0.0)))
+    out = lesson07.normalized_mix(shipped, hand, T_A, T_B, regions, exact)
+    assert out["normalized"] > out["sum"]
+    assert graded(checks.normalized_mix, out["normalized"], shipped, hand, T_A, T_B, regions, exact)
+    assert not graded(checks.normalized_mix, out["sum"], shipped, hand, T_A, T_B, regions, exact)
+    rng = np.random.default_rng(0)
+    poses = data_synth.sample_poses(hand, 40, rng)
+    j = hand.dof_names.index("wrist_flex")
+    predicted = poses + 0.05 * rng.normal(size=poses.shape)
+    r2 = lesson07.probe_r2(predicted, poses, hand)
+    assert r2 == pytest.approx(1 - 0.05 ** 2 / poses[:, j].var(), abs=0.05)
+    assert graded(checks.probe_r2, r2, predicted, poses, hand) and not graded(checks.probe_r2, 1.0, predicted, poses, hand)
+    k = hand.dof_names.index("thumb_cmc_abd")
+    coords = rng.normal(size=(40, 8))
+    coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb
+    assert lesson07.thumb_direction(coords, poses, hand) == 5
+    assert graded(checks.thumb_direction, 5, coords, poses, hand) and not graded(checks.thumb_direction, 6, coords, poses, hand)
+    errs = lesson07.code_space_interpolation(shipped, hand, q_A, q_B, ts=(0.0, 0.5, 1.0))
+    assert max(errs.values()) < 10.0
 
 
 def test_appendix_a1(hand, shipped, fist):

@@ -286,3 +286,48 @@ def crease_faces(my_crease_faces, change, edge_faces, band):
     if got == every and every != ref:
         return False, f"{got} counts edges outside the seam band too (the knuckles fold by themselves); use band"
     return False, f"{got}, expected {ref}: faces of the band's edges whose change exceeds half of the band's largest"
+
+
+# ------------------------------------------------------------------ 07 pose mixing and statistics
+
+
+@exercise(1, "put the RMS (% of the diagonal) of the normalised mix in my_normalized_error")
+def normalized_mix(my_normalized_error, model, hand, T_A, T_B, regions, exact):
+    from pandas_nb import interpolate
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.metrics import rms_over_diag
+
+    X = interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=True)
+    ref = 100 * rms_over_diag(X, exact, diag=bounding_box_diagonal(hand.V))
+    got = float(my_normalized_error)
+    if abs(got - ref) < 1e-3 * ref:
+        return True, f"{got:.2f}% of the diagonal: each region got half of its target's code"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref:.3f}: mix_poses(..., normalize=True) against the exact mix"
+
+
+@exercise(2, "put the R^2 of wrist_flex on the new poses in my_r2")
+def probe_r2(my_r2, predicted, new, hand):
+    j = hand.dof_names.index("wrist_flex")
+    ref = 1 - np.mean((predicted[:, j] - new[:, j]) ** 2) / new[:, j].var()
+    got = float(my_r2)
+    if abs(got - ref) < 1e-6:
+        return True, f"R^2 = {got:.3f}"
+    corr2 = np.corrcoef(predicted[:, j], new[:, j])[0, 1] ** 2
+    if abs(got - corr2) < 1e-6:
+        return False, f"{got:.3f} is the squared correlation; R^2 = 1 - mean squared error / variance of the truth"
+    return False, f"{got:.3f}, expected {ref:.3f}: 1 - mean((predicted - true)^2) / var(true), for wrist_flex only"
+
+
+@exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")
+def thumb_direction(my_direction, coords, poses, hand):
+    j = hand.dof_names.index("thumb_cmc_abd")
+    corr = [abs(np.corrcoef(coords[:, i], poses[:, j])[0, 1]) for i in range(min(8, coords.shape[1]))]
+    ref = int(np.argmax(corr))
+    got = int(my_direction)
+    if got == ref:
+        return True, f"direction {ref} (d_{ref + 1} in the text), |correlation| {corr[ref]:.2f}"
+    if got == ref + 1:
+        return False, f"{got}: count from 0 (d_1 is index 0)"
+    return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"

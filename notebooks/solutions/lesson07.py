@@ -1,0 +1,56 @@
+"""Solutions to the exercises of ``07_pose_mixing_and_statistics.ipynb``."""
+from __future__ import annotations
+
+import numpy as np
+
+from pandas_nb import interpolate
+from pandas_nb.mesh import bounding_box_diagonal
+from pandas_nb.metrics import rms_over_diag
+
+
+def normalized_mix(model, hand, T_A, T_B, regions, exact) -> dict:
+    """Exercise 1: the mix with the paper's 1/k normalisation (k = 2) against the exact mix.
+
+    The masks do not overlap, so each face gets ``z_i / 2``: every region moves half-way towards its
+    target (at the code's scale, which is not exactly half the motion), and the error grows a lot.
+    The normalisation is meant for masks that overlap: with two full masks it gives the mean code.
+    Returns the RMS (% of the diagonal) without and with the normalisation.
+    """
+    diag = bounding_box_diagonal(hand.V)
+    out = {}
+    for norm in (False, True):
+        X = interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=norm)
+        out["normalized" if norm else "sum"] = 100 * rms_over_diag(X, exact, diag=diag)
+    return out
+
+
+def probe_r2(predicted, new, hand, name: str = "wrist_flex") -> float:
+    """Exercise 2: ``R^2 = 1 - mean((predicted - true)^2) / var(true)`` of one joint angle on the
+    held-out poses (the probe was fitted on other poses, so it can be below the fit's own R^2)."""
+    j = hand.dof_names.index(name)
+    return float(1 - np.mean((predicted[:, j] - new[:, j]) ** 2) / new[:, j].var())
+
+
+def thumb_direction(coords, poses, hand, name: str = "thumb_cmc_abd", n: int = 8) -> int:
+    """Exercise 3: the principal direction (index from 0, among the first ``n``) whose coordinate has
+    the largest absolute correlation with the joint angle ``name``. The thumb moves few faces, so
+    its joints show up in later directions than the wrist's."""
+    j = hand.dof_names.index(name)
+    corr = [abs(np.corrcoef(coords[:, i], poses[:, j])[0, 1]) for i in range(min(n, coords.shape[1]))]
+    return int(np.argmax(corr))
+
+
+def code_space_interpolation(model, hand, q_A, q_B, ts=(0.0, 0.25, 0.5, 0.75, 1.0)) -> dict:
+    """Exercise 4: decode ``(1 - t) z_A + t z_B`` on the rest pose and compare with the generator's
+    ``pose((1 - t) q_A + t q_B)``: RMS in % of the diagonal, centroids aligned, per t.
+
+    The error is not largest at the ends (there it is the reconstruction error of A and B) but in
+    between: codes are not linear in the joint angles, so the straight line between two codes is not
+    the straight line between the angles.
+    """
+    V, F = hand.V, hand.F
+    decoder = interpolate.Interpolator(model, (V, F), code=np.zeros(model.config.code_dim))
+    z_A, z_B = interpolate.encode(model, (V, F), np.stack([hand.pose(q_A), hand.pose(q_B)]))
+    diag = bounding_box_diagonal(V)
+    return {float(t): 100 * rms_over_diag(decoder.decode((1 - t) * z_A + t * z_B), hand.pose((1 - t) * q_A + t * q_B),
+                                          align="centroid", diag=diag) for t in ts}
