@@ -56,6 +56,8 @@ VARIANTS = {
     "k16": (16, 80, {}),
     "k16_remeshed": (16, 80, {"remeshed_sources": [1250, 2500], "remeshed_poses": 16}),
     "k16_augment": (16, 80, {"augment_faces": [1250, 2500], "augment_poses": 16, "augment_fraction": 0.5}),
+    "k16_augment32": (16, 80, {"augment_faces": [1250, 2500], "augment_poses": 32, "augment_fraction": 0.5}),
+    "k16_augment32_all": (16, 80, {"augment_faces": [1250, 2500], "augment_poses": 32, "augment_fraction": 1.0}),
 }
 
 

@@ -50,12 +50,15 @@ __all__ = ["RECIPES", "recipe", "model_config", "dataset_command", "make_checkpo
 #: depend on the machine's load; they are calibrated to about 9-10 minutes on two quiet cores.
 RECIPES: dict[str, dict] = {
     # hand: 16 identities of about 60 poses (more identities generalise better at the same number of
-    # poses: benchmarks/bench_train_recipes.py); remeshed 1000- and 3000-face variants for evaluation
+    # poses), and 32 poses per identity also encoded on scan-like meshes (the 1250- and 2500-face
+    # variants with noise and holes): holes are what scans cost most (benchmarks/bench_train_recipes.py).
+    # The 1000- and 3000-face variants are for evaluation only.
     "hand": {"family": "hand",
              "data": {"n": 1000, "seed": 0, "identities": 16, "holdout_identities": 3, "holdout_poses": 12,
-                      "remeshed_faces": [1000, 3000]},
+                      "remeshed_faces": [1000, 1250, 2500, 3000]},
              "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 2400, "lr": 3e-3, "batch_size": 4, "val_every": 600, "seed": 0}},
+             "train": {"steps": 2300, "lr": 3e-3, "batch_size": 4, "val_every": 575, "seed": 0,
+                       "augment_faces": [1250, 2500], "augment_poses": 32, "augment_fraction": 0.5}},
     "body": {"family": "body",
              "data": {"n": 320, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
              "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
@@ -64,6 +67,8 @@ RECIPES: dict[str, dict] = {
              "data": {"n": 320, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
              "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
              "train": {"steps": 1000, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+    # the hand trained on registered targets only (the paper's training), to report next to "hand"
+    "hand_registered": {"base": "hand", "train": {"augment_faces": []}},
     # the companions of pandas_nb.evaluate (COMPANIONS): same data, steps and processes as the family's model
     "njf_hand": {"base": "hand", "model_kind": "njf", "preset": "cpu-fast"},
     "njf_body": {"base": "body", "model_kind": "njf", "preset": "cpu-fast"},

@@ -369,6 +369,12 @@ def test_remeshed_sources_and_scan_like_encodings(monkeypatch, tmp_path):
     # deterministic: the same run again draws and encodes the same
     again = train(ds, None, TINY, tc, progress=False, cache_dir=False)
     assert _equal_weights(res.model, again.model)
+    # another model kind with a global code trains on the scan-like encodings too
+    from pandas_nb.config import NJFConfig
+
+    njf = train(ds, None, NJFConfig.preset("tiny"), dataclasses.replace(tc, steps=4, remeshed_sources=()),
+                progress=False, cache_dir=False)
+    assert np.isfinite(njf.curves["loss"]).all()
     with pytest.raises(ValueError, match="no remeshed variant with 999 faces"):
         train(ds, None, TINY, _tc(steps=1, remeshed_sources=(999,)), progress=False, cache_dir=False)
     with pytest.raises(ValueError, match="face counts"):
