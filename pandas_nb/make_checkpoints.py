@@ -27,6 +27,11 @@ The companions that :mod:`pandas_nb.evaluate` compares with are such recipes: ``
 ``hand_meanpool``, ``hand_maxpool``, ``hand_no_normal``, ``hand_signed``, each on its family's data
 with its family's steps and processes, so each takes as long as its family's model. The default
 ``--names hand body face`` rebuilds only the PaNDaS models.
+
+``ict_face`` is the ICT FaceKit face (18460 faces): it trains on its decimation to 2000 faces and
+is applied on the full mesh (:mod:`pandas_nb.coarse`, through the model's ``encode_faces``); its
+entry adds the full-resolution scores, the partial poses under the left/right masks and the
+displacement outside them (:func:`pandas_nb.coarse.checkpoint_scores`).
 """
 
 from __future__ import annotations
@@ -67,6 +72,15 @@ RECIPES: dict[str, dict] = {
              "data": {"n": 320, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
              "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
              "train": {"steps": 1000, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+    # ict_face: trains on the face decimated to 2000 faces, in raw coordinates (its deformations are
+    # 0.6% of the bounding-box diagonal: scaled by it, the code hardly learns in the first steps); a
+    # fixed number of steps that takes about 10 minutes of two quiet cores (benchmarks/bench_coarse.py),
+    # about 12 with the data, the operators and the scores
+    "ict_face": {"family": "ict_face", "data": {"n": 500, "seed": 0},
+                 "model_kind": "pandas", "preset": "cpu-fast", "model": {"encode_faces": 2000, "coord_scale": 1.0},
+                 "nproc": 2,
+                 "train": {"steps": 2400, "lr": 3e-3, "batch_size": 4, "val_every": 600, "seed": 0,
+                           "normalize_scale": False}},
     # the hand trained on registered targets only (the paper's training), to report next to "hand"
     "hand_registered": {"base": "hand", "train": {"augment_faces": []}},
     # the companions of pandas_nb.evaluate (COMPANIONS): same data, steps and processes as the family's model
@@ -178,13 +192,13 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
     if nproc > 1:
         _train_torchrun(nproc, rec, data, out_path, progress, cache_dir)
     else:
-        train(data, out_path, cfg, tc, progress=progress, cache_dir=cache_dir)
+        _fit(cfg)(data, out_path, cfg, tc, progress=progress, cache_dir=cache_dir)
     train_wall = time.perf_counter() - t_train
     shown = "python " + " ".join(cmd) + " --out DIR"
     _ship(out_path, shown)
     metrics = read_checkpoint(out_path)["metrics"]
     steps = metrics.get("steps", tc.steps)
-    return {
+    entry = {
         "dataset_command": shown, "data_fingerprint": _fingerprint(data),
         "model_kind": rec["model_kind"], "preset": rec.get("preset"), "model_overrides": rec["model"],
         "train": tc.to_dict(), "nproc": nproc, "steps": steps,
@@ -196,6 +210,26 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
         "file_bytes": out_path.stat().st_size,
         "test_identity_baseline_rms_over_diag": identity_baseline(data),
     }
+    if getattr(cfg, "encode_faces", 0):
+        from .checkpoint import load_checkpoint
+        from .coarse import checkpoint_scores
+
+        scores = checkpoint_scores(load_checkpoint(out_path), data, cache_dir=cache_dir)
+        entry["val_coarse"] = entry.pop("val")
+        entry.update(scores, full_resolution={**metrics.get("full_resolution", {}), **scores["full_resolution"]},
+                     wall_seconds=round(time.perf_counter() - t0, 1),
+                     interpolation="not scored: every pose of this dataset is linear in its blendshape weights, "
+                                   "so linear interpolation is exact between any two of them (docs/data_synth.md)")
+    return entry
+
+
+def _fit(cfg):
+    """The training function of a model config: :func:`pandas_nb.coarse.train_coarse` for PaNDaS
+    (coarse above its face threshold, else plain training), :func:`pandas_nb.train.train` otherwise."""
+    from .coarse import train_coarse
+    from .config import PaNDaSConfig
+
+    return train_coarse if isinstance(cfg, PaNDaSConfig) else train
 
 
 def _ship(path: Path, data_path: str) -> None:
@@ -233,7 +267,8 @@ def _worker(rec: dict, data: str, out_path: str, progress: bool, cache_dir) -> i
     torch.set_num_threads(1)
     dist.init_process_group(backend="gloo")
     try:
-        train(data, out_path, model_config(rec), TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
+        cfg = model_config(rec)
+        _fit(cfg)(data, out_path, cfg, TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
     finally:
         dist.destroy_process_group()
     return 0

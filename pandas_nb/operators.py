@@ -49,11 +49,18 @@ __all__ = [
     "DiffusionOperators",
     "compute_diffusion_operators",
     "diffusion_operators",
+    "point_cloud_normals",
+    "neighbor_gradient_operator",
+    "robust_laplacian_and_mass",
+    "compute_robust_operators",
+    "robust_operators",
     "default_cache_dir",
     "icosphere",
+    "sphere_eigenvalues",
+    "heat_diffusion",
 ]
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 # ----------------------------------------------------------------------------- basic operators
@@ -253,22 +260,7 @@ def _eigenbasis(L: sp.csr_matrix, Mv: np.ndarray, k: int, max_tries: int = 4) ->
         w, U = scipy.linalg.eigh(L.toarray(), np.diag(Mv))
         evals, evecs = w[:k], U[:, :k]
     else:
-        # eigenvalues scale like 1/area; shift relative to that scale
-        sigma = -1e-3 / area
-        # a fixed start vector: ARPACK's own random start depends on earlier calls in the process,
-        # which would make the result (at round-off level) depend on call order
-        v0 = np.random.default_rng(0).standard_normal(n)
-        last_err: Exception | None = None
-        for attempt in range(max_tries):
-            try:
-                ncv = min(n, max(2 * k + 1, 20) + 10 * attempt)
-                evals, evecs = sla.eigsh(L, k=k, M=M, sigma=sigma, which="LM", ncv=ncv, tol=1e-10, v0=v0)
-                break
-            except (sla.ArpackNoConvergence, RuntimeError) as err:  # retry with another shift
-                last_err = err
-                sigma *= 10.0
-        else:
-            raise RuntimeError(f"eigenbasis: shift-invert failed after {max_tries} tries: {last_err}")
+        evals, evecs = _shift_invert_eigenpairs(L, M, Mv, k, max_tries)
     order = np.argsort(evals)
     evals = np.asarray(evals[order], dtype=np.float64)
     evecs = np.ascontiguousarray(evecs[:, order], dtype=np.float64)
@@ -277,6 +269,66 @@ def _eigenbasis(L: sp.csr_matrix, Mv: np.ndarray, k: int, max_tries: int = 4) ->
     Lc = np.linalg.cholesky(gram)
     evecs = np.linalg.solve(Lc, evecs.T).T
     return Eigenbasis(evals, _canonical_signs(evecs, Mv))
+
+
+def _shift_invert_eigenpairs(L, M, Mv, k: int, max_tries: int) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest ``k`` eigenpairs of ``L e = lambda M e`` by shift-invert Lanczos, checked for
+    completeness.
+
+    A single-vector Lanczos run can miss copies of an exactly repeated eigenvalue (symmetric
+    meshes: an icosphere's ``2l + 1``-fold sphere modes), returning a later eigenvalue in their
+    place. After the run, a second, short Lanczos run on the M-orthogonal complement of the found
+    eigenvectors (the shift-inverted operator with the found ones projected out) looks for an
+    eigenvalue below the largest one found; any it finds are added and the check repeats. The
+    check runs only where the first run found a repeated eigenvalue (relative gap under 1e-6):
+    exact multiplicities come from symmetries, which repeat them throughout the spectrum, and a
+    mesh without them pays nothing.
+    """
+    n = L.shape[0]
+    # eigenvalues scale like 1/area; shift relative to that scale
+    sigma = -1e-3 / Mv.sum()
+    # a fixed start vector: ARPACK's own random start depends on earlier calls in the process,
+    # which would make the result (at round-off level) depend on call order
+    v0 = np.random.default_rng(0).standard_normal(n)
+    last_err: Exception | None = None
+    for attempt in range(max_tries):
+        try:
+            ncv = min(n, max(2 * k + 1, 20) + 10 * attempt)
+            lu = sla.splu(sp.csc_matrix(L - sigma * M))
+            inv = sla.LinearOperator((n, n), matvec=lu.solve, dtype=np.float64)
+            evals, evecs = sla.eigsh(L, k=k, M=M, sigma=sigma, which="LM", ncv=ncv, tol=1e-10, v0=v0, OPinv=inv)
+            break
+        except (sla.ArpackNoConvergence, RuntimeError) as err:  # retry with another shift
+            last_err = err
+            sigma *= 10.0
+    else:
+        raise RuntimeError(f"eigenbasis: shift-invert failed after {max_tries} tries: {last_err}")
+    for _ in range(k):  # each round adds at least one missed eigenpair
+        order = np.argsort(evals)
+        evals, evecs = evals[order][:k], evecs[:, order][:, :k]
+        scale = np.abs(evals).max()
+        if k >= n - 2 or not np.any(np.diff(evals) < 1e-6 * scale):
+            break
+        E, ME = evecs, Mv[:, None] * evecs
+        E = np.linalg.solve(E.T @ ME, E.T).T  # dual basis: x - E (ME^T x) is M-orthogonal to the found ones
+
+        def deflated_inverse(b, E=E, ME=ME):
+            # (L - sigma M)^-1 b with the found eigenvectors projected out; with ARPACK's M inner
+            # product (generalised shift-invert mode) the found eigenvalues are sent to infinity
+            y = lu.solve(np.asarray(b, dtype=np.float64).reshape(-1))
+            return y - E @ (ME.T @ y)
+
+        op = sla.LinearOperator((n, n), matvec=deflated_inverse, dtype=np.float64)
+        start = v0 - E @ (ME.T @ v0)
+        extra = min(3, n - k - 2)
+        lam, U = sla.eigsh(L, k=extra, M=M, sigma=sigma, which="LM", ncv=min(n - k, 12), tol=1e-10, v0=start,
+                           OPinv=op)
+        missed = lam < evals[-1] * (1 - 1e-8)
+        if not missed.any():
+            break
+        U = U[:, missed] - E @ (ME.T @ U[:, missed])
+        evals, evecs = np.concatenate([evals, lam[missed]]), np.concatenate([evecs, U], axis=1)
+    return evals, evecs
 
 
 def eigenbasis(V, F, k: int, cache_dir: str | os.PathLike | None | bool = None) -> Eigenbasis:
@@ -365,3 +417,244 @@ def diffusion_operators(V, F, k: int, cache_dir: str | os.PathLike | None | bool
     )
     return ops
 
+
+
+# ------------------------------------------------------------------ raw targets (robust Laplacian)
+
+
+def _knn(P: np.ndarray, k: int) -> np.ndarray:
+    """(n, k) indices of the ``k`` nearest other points of each point (a point is not its own neighbour)."""
+    from scipy.spatial import cKDTree
+
+    k = min(int(k), len(P) - 1)
+    if k < 2:
+        raise ValueError(f"a point cloud needs at least 3 points, got {len(P)}")
+    _, idx = cKDTree(P).query(P, k=k + 1)
+    return idx[:, 1:]
+
+
+def point_cloud_normals(P, n_neighbors: int = 8, reference=None) -> np.ndarray:
+    """(n, 3) unit normals of a point cloud ``P (n, 3)``, consistently oriented.
+
+    Direction: the least-variance axis of each point's ``n_neighbors`` nearest neighbours (PCA).
+    Orientation (Hoppe et al. 1992): propagated along a minimum spanning tree of the neighbour
+    graph whose edge weights ``1 - |n_i . n_j|`` favour nearly parallel normals, so that each
+    normal agrees with its parent's. Each connected piece of the tree is then oriented as a
+    whole: with ``reference (n, 3)`` normals (e.g. area-weighted normals of a mesh, possibly
+    zero where they cancel) so that most points agree with them, otherwise so that the normal of
+    the point farthest from the piece's centroid points away from it (outward on a closed surface).
+    """
+    from scipy.sparse.csgraph import breadth_first_order, connected_components as cc, minimum_spanning_tree
+
+    P = np.asarray(P, dtype=np.float64)
+    nb = _knn(P, n_neighbors)
+    Q = P[nb] - P[nb].mean(1, keepdims=True)
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", Q, Q))
+    N = vecs[:, :, 0]
+    n = len(P)
+    rows = np.repeat(np.arange(n), nb.shape[1])
+    cols = nb.ravel()
+    w = 1.0 - np.abs((N[rows] * N[cols]).sum(1)) + 1e-9
+    G = sp.csr_matrix((w, (rows, cols)), shape=(n, n))
+    T = minimum_spanning_tree(G.maximum(G.T))
+    T = T + T.T
+    n_pieces, labels = cc(T, directed=False)
+    for c in range(n_pieces):
+        members = np.flatnonzero(labels == c)
+        root = members[np.argmax(np.linalg.norm(P[members] - P[members].mean(0), axis=1))]
+        order, parent = breadth_first_order(T, root, directed=False)
+        for v in order[1:]:
+            if N[v] @ N[parent[v]] < 0:
+                N[v] = -N[v]
+        if reference is not None:
+            flip = (np.asarray(reference)[members] * N[members]).sum() < 0
+        else:
+            flip = N[root] @ (P[root] - P[members].mean(0)) < 0
+        if flip:
+            N[members] = -N[members]
+    return N
+
+
+def neighbor_gradient_operator(P, normals, n_neighbors: int = 8, reg: float = 1e-5
+                               ) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
+    r"""Tangent gradient of point values by local least squares (what DiffusionNet does on clouds).
+
+    At point ``i`` with tangent frame ``(t1, t2)`` (``t1`` the tangential part of the direction
+    to its nearest neighbour, ``t2 = n x t1``) and neighbours ``j``, the gradient ``g_i`` (2,)
+    minimises :math:`\sum_j (a_{ij} \cdot g - (f_j - f_i))^2 + \epsilon \|g\|^2` with ``a_ij`` the
+    tangent coordinates of ``p_j - p_i`` and ``epsilon = reg`` times the mean ``|a_ij|^2``.
+    Exact for linear functions on a plane (up to ``reg``).
+
+    Returns:
+        grad_x, grad_y: (n, n) CSR; frames: (n, 3, 3) rows ``(t1, t2, n)``.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    N = np.asarray(normals, dtype=np.float64)
+    nb = _knn(P, n_neighbors)
+    n, k = nb.shape
+    E = P[nb] - P[:, None, :]
+    e0 = E[:, 0] - (E[:, 0] * N).sum(1, keepdims=True) * N
+    bad = np.linalg.norm(e0, axis=1) < 1e-12 * np.linalg.norm(E[:, 0], axis=1).clip(1e-300)
+    if bad.any():
+        ax = np.eye(3)[np.argmin(np.abs(N[bad]), axis=1)]
+        e0[bad] = ax - (ax * N[bad]).sum(1, keepdims=True) * N[bad]
+    t1 = e0 / np.linalg.norm(e0, axis=1, keepdims=True)
+    t2 = np.cross(N, t1)
+    A = np.stack([(E * t1[:, None]).sum(-1), (E * t2[:, None]).sum(-1)], axis=-1)  # (n, k, 2)
+    AtA = np.einsum("nki,nkj->nij", A, A)
+    eps = reg * (A**2).sum((1, 2)) / k
+    W = np.linalg.solve(AtA + eps[:, None, None] * np.eye(2), np.transpose(A, (0, 2, 1)))  # (n, 2, k)
+    rows = np.repeat(np.arange(n), k + 1)
+    out = []
+    for a in range(2):
+        vals = np.concatenate([W[:, a, :], -W[:, a, :].sum(1, keepdims=True)], axis=1).ravel()
+        cols = np.concatenate([nb, np.arange(n)[:, None]], axis=1).ravel()
+        out.append(sp.csr_matrix((vals, (rows, cols)), shape=(n, n)))
+    return out[0], out[1], np.stack([t1, t2, N], axis=1)
+
+
+def robust_laplacian_and_mass(V, F=None, n_neighbors: int = 10) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Robust Laplacian (positive semi-definite, CSR) and lumped masses (n,) of a raw target.
+
+    ``robust_laplacian.mesh_laplacian`` (Sharp and Crane 2020: the cotangent Laplacian of the
+    intrinsic Delaunay triangulation of the mesh's *tufted cover*, defined for non-manifold
+    meshes, several components and zero-area faces) for a mesh, ``point_cloud_laplacian`` (the
+    same on a local triangulation of each point's ``n_neighbors`` neighbours) when ``F`` is
+    ``None`` or empty. On a clean Delaunay mesh it is the cotangent Laplacian with barycentric
+    masses.
+    """
+    import robust_laplacian
+
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    if F is None or len(F) == 0:
+        L, M = robust_laplacian.point_cloud_laplacian(V, n_neighbors=int(n_neighbors))
+    else:
+        L, M = robust_laplacian.mesh_laplacian(V, np.ascontiguousarray(F, dtype=np.int64))
+    return sp.csr_matrix(L), np.asarray(M.diagonal(), dtype=np.float64)
+
+
+def compute_robust_operators(V, F, k: int, laplacian_neighbors: int = 10, gradient_neighbors: int = 8
+                             ) -> DiffusionOperators:
+    """:class:`DiffusionOperators` of a raw target: a point cloud (``F`` ``None`` or empty) or a mesh
+    that need not be manifold (no caching).
+
+    Laplacian and masses from :func:`robust_laplacian_and_mass` (``laplacian_neighbors`` for a
+    cloud); eigenpairs of ``L e = lambda M e`` as for meshes; normals from
+    :func:`point_cloud_normals` (oriented, for a mesh, to agree with its area-weighted face
+    normals) and gradients and frames from :func:`neighbor_gradient_operator`, both on
+    ``gradient_neighbors`` neighbours. Every vertex must be referenced by a face when ``F`` is
+    given (drop the others first).
+
+    Neighbourhoods are small on purpose: on the 1500-point data_synth hand scans, 30 neighbours
+    (``robust_laplacian``'s default) reach across from one finger to the next, which changes the
+    low eigenvectors (their overlap with the mesh's drops to 0-0.5 from 4 eigenvectors on) and
+    triples the reconstruction error; 10 keep the spectrum of the meshed scan.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3 or len(V) < 4 or not np.isfinite(V).all():
+        raise ValueError(f"raw target: points must be a finite (n, 3) array with n >= 4, got shape {V.shape}")
+    ref = None
+    if F is not None and len(F):
+        F = np.asarray(F, dtype=np.int64)
+        used = np.zeros(len(V), dtype=bool)
+        used[F.ravel()] = True
+        if not used.all():
+            raise ValueError(f"raw target: {int((~used).sum())} vertices are not referenced by any face")
+        ref = vertex_normals(V, F)
+    L, mass = robust_laplacian_and_mass(V, F, laplacian_neighbors)
+    eb = _eigenbasis(L, mass, k)
+    N = point_cloud_normals(V, gradient_neighbors, reference=ref)
+    gx, gy, frames = neighbor_gradient_operator(V, N, gradient_neighbors)
+    return DiffusionOperators(mass, L, eb.evals, eb.evecs, gx, gy, frames)
+
+
+def robust_operators(V, F, k: int, laplacian_neighbors: int = 10, gradient_neighbors: int = 8,
+                     cache_dir: str | os.PathLike | None | bool = None) -> DiffusionOperators:
+    """Cached :func:`compute_robust_operators` (same cache rules as :func:`eigenbasis`)."""
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.zeros((0, 3), dtype=np.int64) if F is None else np.ascontiguousarray(F, dtype=np.int64)
+    n = len(V)
+    key = cache.content_key("rop", V, F, k=k, laplacian_neighbors=int(laplacian_neighbors),
+                            gradient_neighbors=int(gradient_neighbors), version=CACHE_VERSION)
+    path = cache.entry_path(cache_dir, "rop", key)
+    hit = cache.load(path, key, {"mass": (n,), "evals": (k,), "evecs": (n, k), "frames": (n, 3, 3)})
+    if hit is not None:
+        try:
+            return DiffusionOperators(
+                hit["mass"], _csr_from(hit, "L", n), hit["evals"], hit["evecs"],
+                _csr_from(hit, "gx", n), _csr_from(hit, "gy", n), hit["frames"],
+            )
+        except (KeyError, ValueError):
+            pass
+    ops = compute_robust_operators(V, F, k, laplacian_neighbors, gradient_neighbors)
+    cache.save(
+        path, key,
+        {"mass": ops.mass, "evals": ops.evals, "evecs": ops.evecs, "frames": ops.frames,
+         **_csr_parts("L", ops.L), **_csr_parts("gx", ops.grad_x), **_csr_parts("gy", ops.grad_y)},
+    )
+    return ops
+
+
+# ------------------------------------------------------------------------------ references
+
+
+def sphere_eigenvalues(k: int, radius: float = 1.0) -> np.ndarray:
+    r"""(k,) the first ``k`` eigenvalues of :math:`-\Delta` on the sphere of radius ``radius``.
+
+    The spherical harmonics of degree ``l`` span an eigenspace of dimension ``2l + 1`` with
+    eigenvalue :math:`l(l + 1) / r^2`; listed with that multiplicity, ascending. The continuous
+    reference for :func:`eigenbasis` on :func:`icosphere` meshes.
+
+    >>> sphere_eigenvalues(9).tolist()
+    [0.0, 2.0, 2.0, 2.0, 6.0, 6.0, 6.0, 6.0, 6.0]
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"sphere_eigenvalues: k must be a positive integer, got {k!r}")
+    if not radius > 0:
+        raise ValueError(f"sphere_eigenvalues: radius must be > 0, got {radius!r}")
+    degrees = np.concatenate([np.full(2 * l + 1, l) for l in range(int(np.sqrt(k)) + 1)])[:k]
+    return degrees * (degrees + 1.0) / radius**2
+
+
+def heat_diffusion(evals, evecs, mass, f, t) -> np.ndarray:
+    r"""Heat flow of ``f`` for times ``t`` in a truncated eigenbasis (the diffusion of DiffusionNet).
+
+    The heat equation :math:`\partial_t u = \Delta u`, :math:`u(0) = f`, discretised as
+    :math:`M \dot u = -L u`, is solved exactly in the basis of the first ``k`` eigenpairs of
+    :math:`L e = \lambda M e`:
+
+    .. math:: u(t) = \Phi \, e^{-\Lambda t} \, \Phi^\top M f,
+
+    i.e. each coefficient :math:`\langle f, e^k \rangle_M` decays by :math:`e^{-\lambda_k t}`.
+    With ``k < n`` this is also a low-pass filter: at ``t = 0`` it returns the projection of
+    ``f`` on the first ``k`` eigenvectors, not ``f``. The integral :math:`\mathbf 1^\top M u(t)`
+    is conserved on a connected closed mesh (the constant eigenvector has :math:`\lambda = 0`).
+
+    Args:
+        evals: (k,) eigenvalues; evecs: (n, k) M-orthonormal eigenvectors (:func:`eigenbasis`).
+        mass: (n,) lumped vertex areas (the diagonal of :func:`mass_matrix`).
+        f: (n,) or (n, C) initial values at the vertices.
+        t: one time >= 0 or a 1-D array of them.
+
+    Returns:
+        float64 array (n,) / (n, C) for one time, (T, n) / (T, n, C) for T times.
+    """
+    evals = np.asarray(evals, dtype=np.float64)
+    evecs = np.asarray(evecs, dtype=np.float64)
+    mass = np.asarray(mass, dtype=np.float64)
+    f = np.asarray(f, dtype=np.float64)
+    if evecs.ndim != 2 or evals.shape != (evecs.shape[1],):
+        raise ValueError(f"heat_diffusion: need evals (k,) and evecs (n, k), got {evals.shape} and {evecs.shape}")
+    n = evecs.shape[0]
+    if mass.shape != (n,):
+        raise ValueError(f"heat_diffusion: mass must have shape ({n},), got {mass.shape}")
+    if f.shape[:1] != (n,) or f.ndim not in (1, 2):
+        raise ValueError(f"heat_diffusion: f must have shape ({n},) or ({n}, C), got {f.shape}")
+    ts = np.asarray(t, dtype=np.float64)
+    if ts.ndim > 1 or not np.isfinite(ts).all() or (ts < 0).any():
+        raise ValueError(f"heat_diffusion: t must be one time >= 0 or a 1-D array of them, got {t!r}")
+    coeffs = evecs.T @ (mass[:, None] * f.reshape(n, -1))             # (k, C)
+    decay = np.exp(-np.outer(np.atleast_1d(ts), evals))               # (T, k)
+    u = np.einsum("nk,tk,kc->tnc", evecs, decay, coeffs)
+    u = u.reshape((len(decay),) + f.shape)
+    return u if ts.ndim == 1 else u[0]

@@ -638,6 +638,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads for this process (0: torch's default)")
     p.add_argument("--cache-dir", default=None, help="operator cache folder (default: pandas_nb's cache)")
     p.add_argument("--metrics-json", default=None, help="also write the final metrics to this JSON file")
+    p.add_argument("--coord-scale", type=float, default=None,
+                   help="length unit of the network inputs and of the loss (default: the source's bounding-box "
+                        "diagonal)")
+    p.add_argument("--encode-faces", type=int, default=None,
+                   help="train at a coarse resolution of at most this many faces and apply the model on the full "
+                        "mesh (default: pandas_nb.coarse's rule, 2000 faces for a source above 6000; 0: full "
+                        "resolution)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     f = p.add_argument_group("mesh folders")
     f.add_argument("--val-fraction", type=float, default=None, help="share of each source's meshes for validation (default 0.1)")
@@ -679,7 +686,11 @@ def cli_main(argv: list[str]) -> int:
         overrides["lambda_n"] = args.lambda_n
     if args.lambda_j is not None:
         overrides["lambda_j"] = args.lambda_j
+    if args.coord_scale is not None:
+        overrides["coord_scale"] = args.coord_scale
     tdict = {"device": args.device, "seed": args.seed}
+    if args.coord_scale is not None:
+        tdict["normalize_scale"] = False
     default_steps = 10**9 if args.time_budget > 0 else (20 if fast else TrainConfig.steps)
     tdict["steps"] = args.steps if args.steps is not None else default_steps
     tdict["time_budget"] = args.time_budget
@@ -705,8 +716,10 @@ def cli_main(argv: list[str]) -> int:
         dist.init_process_group(backend=backend)
         started_group = True
     try:
-        result = train(ds, args.out, None if args.resume else cfg, tc, resume=args.resume,
-                       progress=not args.quiet, cache_dir=args.cache_dir)
+        from .coarse import train_coarse
+
+        result = train_coarse(ds, args.out, None if args.resume else cfg, tc, encode_faces=args.encode_faces,
+                              resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir)
     except FloatingPointError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -743,6 +756,10 @@ def report(metrics: dict, out=None) -> str:
             vals = [v["rms_over_diag_mean"] for v in per.values()]
             line += f", per identity {min(vals):.4%} .. {max(vals):.4%} over {len(vals)}"
         lines.append(line)
+    full = m.get("full_resolution", {})
+    if full.get("test"):
+        lines.append(f"the same test poses decoded on the full mesh ({full['fine_faces']} faces; trained on "
+                     f"{full['coarse_faces']}): RMS/diag mean {full['test']['full']['rms_over_diag_mean']:.4%}")
     if not shown:
         lines.append("no held-out shapes: give the dataset a val or test split (mesh folders: --val-fraction)")
     return "\n".join(lines)

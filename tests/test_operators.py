@@ -194,6 +194,24 @@ def test_shift_invert_path_matches_dense_solve():
     np.testing.assert_allclose(eb.evals, w, rtol=1e-8, atol=1e-10)
 
 
+
+@pytest.mark.parametrize("level, k", [(3, 9), (3, 16), (4, 16)])
+def test_shift_invert_finds_every_copy_of_a_repeated_eigenvalue(level, k):
+    """Icosphere spectra are exactly repeated (2l + 1 copies for l <= 2); a single Lanczos run
+    returned 5.97 three times instead of five at level 3, k = 9, and a later eigenvalue in place
+    of the missing copies."""
+    V, F = icosphere(level)  # 642 and 2562 vertices: the shift-invert path
+    eb = compute_eigenbasis(V, F, k)
+    import scipy.linalg
+
+    w = scipy.linalg.eigh(cotan_laplacian(V, F).toarray(), mass_matrix(V, F).toarray(), eigvals_only=True,
+                          subset_by_index=[0, k - 1])
+    np.testing.assert_allclose(eb.evals, w, rtol=1e-8, atol=1e-10)
+    M = mass_matrix(V, F)
+    np.testing.assert_allclose(eb.evecs.T @ M @ eb.evecs, np.eye(k), atol=1e-9)
+    res = cotan_laplacian(V, F) @ eb.evecs - (M @ eb.evecs) * eb.evals
+    assert np.abs(res).max() < 1e-7 * eb.evals.max()
+
 def test_canonical_sign_survives_flips_and_vertex_reordering():
     V, F = blob(4)  # no symmetry: distinct eigenvalues, every sign decided by the third moment
     eb = compute_eigenbasis(V, F, 8)
@@ -264,3 +282,106 @@ def test_eigenbasis_does_not_depend_on_earlier_calls():
     again = compute_eigenbasis(V, F, 8)
     np.testing.assert_array_equal(first.evecs, again.evecs)
     np.testing.assert_array_equal(first.evals, again.evals)
+
+
+# ------------------------------------------------------------------ raw targets (robust Laplacian)
+
+
+def test_robust_laplacian_of_a_clean_mesh_is_the_cotangent_laplacian():
+    V, F = icosphere(3)
+    L, M = ops.robust_laplacian_and_mass(V, F)
+    assert abs(L - cotan_laplacian(V, F)).max() < 1e-12  # an icosphere is intrinsically Delaunay
+    np.testing.assert_allclose(M, mass_matrix(V, F, "barycentric").diagonal(), rtol=1e-12)
+    Lp, Mp = ops.robust_laplacian_and_mass(V)  # its vertices as a point cloud
+    assert Mp.sum() == pytest.approx(M.sum(), rel=0.05) and (Mp > 0).all()
+
+
+def test_point_cloud_normals_are_consistently_oriented():
+    V, F = ellipsoid(3)
+    N = ops.point_cloud_normals(V)
+    cos = (N * ops.vertex_normals(V, F)).sum(1)
+    assert cos.min() > 0.95  # outward everywhere, like the mesh's
+    flipped = ops.point_cloud_normals(V, reference=-ops.vertex_normals(V, F))
+    np.testing.assert_allclose(flipped, -N, atol=1e-12)
+    # two separate pieces are oriented each on its own
+    V2, F2 = two_components()
+    cos2 = (ops.point_cloud_normals(V2) * ops.vertex_normals(V2, F2)).sum(1)
+    assert cos2.min() > 0.9
+
+
+def test_neighbor_gradient_is_exact_for_linear_functions_on_a_plane():
+    V, F = grid(9, 7, jitter=0.3)
+    N = np.tile([0.0, 0.0, 1.0], (len(V), 1))
+    gx, gy, frames = ops.neighbor_gradient_operator(V, N, reg=0.0)
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", frames, frames), np.broadcast_to(np.eye(3), frames.shape),
+                               atol=1e-12)
+    f = V @ np.array([2.0, -3.0, 0.5])
+    want_x = frames[:, 0] @ np.array([2.0, -3.0, 0.0])
+    want_y = frames[:, 1] @ np.array([2.0, -3.0, 0.0])
+    np.testing.assert_allclose(gx @ f, want_x, atol=1e-9)
+    np.testing.assert_allclose(gy @ f, want_y, atol=1e-9)
+
+
+def test_robust_operators_of_a_non_manifold_mesh_keep_the_spectrum():
+    from conftest import non_manifold
+
+    from pandas_nb.mesh import validate_mesh
+
+    V, F = ellipsoid(3)
+    Vn, Fn = non_manifold(V, F, seam=False)
+    with pytest.raises(ValueError, match="non-manifold edges"):
+        validate_mesh(Vn, Fn)
+    ref = compute_eigenbasis(V, F, 10).evals
+    raw = ops.compute_robust_operators(Vn, Fn, 10)
+    # flipped duplicates do not change the surface; the fins add a little area of their own
+    np.testing.assert_allclose(raw.evals[1:], ref[1:], rtol=0.05)
+    assert raw.mass.sum() == pytest.approx(mass_matrix(V, F).diagonal().sum(), rel=0.05)
+    cloud = ops.compute_robust_operators(V, None, 10)
+    np.testing.assert_allclose(cloud.evals[1:], ref[1:], rtol=0.05)
+    assert cloud.evecs.shape == (len(V), 10) and np.isfinite(cloud.grad_x.data).all()
+    with pytest.raises(ValueError, match="not referenced"):
+        ops.compute_robust_operators(np.vstack([V, [[9.0, 9, 9]]]), F, 10)
+
+
+def test_sphere_eigenvalues_list_degrees_with_multiplicity():
+    ref = np.concatenate([[l * (l + 1) / 4.0] * (2 * l + 1) for l in range(6)])
+    np.testing.assert_array_equal(ops.sphere_eigenvalues(36, radius=2.0), ref)
+    np.testing.assert_array_equal(ops.sphere_eigenvalues(5), [0.0, 2.0, 2.0, 2.0, 6.0])
+    V, F = icosphere(4, radius=2.0)
+    ref = ops.sphere_eigenvalues(25, 2.0)                      # l = 0..4: whole eigenspaces
+    eb = eigenbasis(V, F, 25, cache_dir=False)
+    rel = np.abs(eb.evals[1:] - ref[1:]) / ref[1:]
+    assert rel.max() < 0.02, rel.max()
+    with pytest.raises(ValueError, match="positive integer"):
+        ops.sphere_eigenvalues(0)
+    with pytest.raises(ValueError, match="radius"):
+        ops.sphere_eigenvalues(4, radius=-1.0)
+
+
+def test_heat_diffusion_is_the_matrix_exponential_and_conserves_heat():
+    import scipy.linalg
+
+    V, F = icosphere(1, radius=1.5)                  # 42 vertices: the full basis is the exact flow
+    eb = compute_eigenbasis(V, F, len(V))
+    mass = mass_matrix(V, F).diagonal()
+    f = np.random.default_rng(0).normal(size=(len(V), 2))
+    ts = np.array([0.0, 0.03, 0.3])
+    u = ops.heat_diffusion(eb.evals, eb.evecs, mass, f, ts)
+    assert u.shape == (3, len(V), 2)
+    A = np.linalg.solve(np.diag(mass), cotan_laplacian(V, F).toarray())
+    for i, t in enumerate(ts):
+        np.testing.assert_allclose(u[i], scipy.linalg.expm(-t * A) @ f, atol=1e-10)
+    np.testing.assert_allclose(mass @ u[2], mass @ f, atol=1e-10)                  # heat is conserved
+    one = ops.heat_diffusion(eb.evals, eb.evecs, mass, f[:, 0], 0.03)
+    np.testing.assert_allclose(one, u[1, :, 0], atol=1e-12)
+    # a truncated basis is a low-pass filter: at t = 0 it gives the projection, not f
+    low = ops.heat_diffusion(eb.evals[:9], eb.evecs[:, :9], mass, f[:, 0], 0.0)
+    proj = eb.evecs[:, :9] @ (eb.evecs[:, :9].T @ (mass * f[:, 0]))
+    np.testing.assert_allclose(low, proj, atol=1e-12)
+    assert np.abs(low - f[:, 0]).max() > 0.1
+    with pytest.raises(ValueError, match="t must be"):
+        ops.heat_diffusion(eb.evals, eb.evecs, mass, f, -1.0)
+    with pytest.raises(ValueError, match="f must have shape"):
+        ops.heat_diffusion(eb.evals, eb.evecs, mass, f[:5], 0.1)
+    with pytest.raises(ValueError, match="mass must have shape"):
+        ops.heat_diffusion(eb.evals, eb.evecs, mass[:5], f, 0.1)
