@@ -585,6 +585,8 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
     saved = None
     if rank == 0 and out is not None:
         saved = save_checkpoint(out, model, tc, data_info, metrics, curves, opt, end)
+    if world > 1:
+        dist.barrier()  # every rank leaves together, after rank 0's evaluation and save
     model.eval()
     return TrainResult(model, metrics, curves, saved)
 
