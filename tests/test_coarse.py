@@ -144,15 +144,16 @@ def test_the_train_command_trains_coarse(family, tmp_path, capsys):
     assert cli_main(["--data", str(data), "--out", str(out), "--steps", "2", "--preset", "tiny", "--val-every", "2",
                      "--quiet", "--cache-dir", str(tmp_path / "cache"), "--encode-faces", str(COARSE),
                      "--coord-scale", "0.5"]) == 0
-    assert "on the full mesh (1280 faces)" in capsys.readouterr().out
+    assert "decoded on the full mesh (1280 faces; trained on 320)" in capsys.readouterr().out
     cfg = read_checkpoint(out)["model_config"]
     assert cfg.encode_faces == COARSE and cfg.coord_scale == 0.5
     assert cli_main(["--data", str(data), "--out", str(out), "--steps", "2", "--preset", "tiny", "--quiet",
                      "--cache-dir", str(tmp_path / "cache")]) == 0  # 1280 faces: full resolution by default
     assert read_checkpoint(out)["model_config"].encode_faces == 0
-    with pytest.raises(ValueError, match="faces must be an integer"):
-        cli_main(["--data", str(data), "--out", str(out), "--steps", "2", "--preset", "tiny", "--quiet",
-                  "--encode-faces", "2"])
+    capsys.readouterr()
+    assert cli_main(["--data", str(data), "--out", str(out), "--steps", "2", "--preset", "tiny", "--quiet",
+                     "--encode-faces", "2"]) == 2
+    assert "faces must be an integer" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")
@@ -212,9 +213,9 @@ def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
     from pandas_nb import make_checkpoints as mc
 
     recipe = mc.RECIPES["ict_face"]
-    assert recipe["model"]["encode_faces"] == COARSE_FACES and recipe["optimizer"] is False
+    assert recipe["model"]["encode_faces"] == COARSE_FACES
     assert recipe["train"].get("time_budget", 0) == 0 and recipe["train"]["seed"] == 0  # fixed steps: reproducible
-    tiny = {**recipe, "n": 4, "preset": "tiny", "nproc": 1,
+    tiny = {**recipe, "data": {**recipe["data"], "n": 4}, "preset": "tiny", "nproc": 1,
             "train": {**recipe["train"], "steps": 2, "batch_size": 2, "val_every": 2}}
     monkeypatch.setitem(mc.RECIPES, "ict_face", tiny)
     assert mc.main(["--families", "ict_face", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),

@@ -1,12 +1,15 @@
-"""Training loop, checkpoints written by training, resume, determinism, NaN handling, metric, CLI."""
+"""Training loop, checkpoints written by training, resume, determinism, NaN handling, metric, CLI,
+several sources, remeshed sources and scan-like encodings."""
 
+import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
 import torch
 
-from conftest import bent_family
+from conftest import bent_family, bent_identities
 from pandas_nb.dataset import save_dataset
 from pandas_nb.nn import PaNDaSConfig
 from pandas_nb.train import TrainConfig, cli_main, evaluate_reconstruction, load_checkpoint, read_checkpoint, train
@@ -40,7 +43,7 @@ def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path, lambda_
     assert loss[-10:].mean() < 0.6 * loss[:5].mean()
     m = res.metrics
     assert m["test"]["n"] == len(family.split("test")) and m["val"]["n"] == min(4, len(family.split("val")))
-    assert res.curves["val_step"] == [20, 40]
+    assert res.curves["val_step"] == [0, 20, 40]  # step 0: the untrained model
     # the untrained model's error (identity Jacobians: the source, moved to each target's mean)
     src = family.source
     base = []
@@ -141,21 +144,61 @@ def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
 
 
 def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
-    """The checkpoint recipe runs the data_synth command, trains and records metrics (tiny sizes)."""
+    """The checkpoint recipe runs the data_synth command, trains, ships the file and records metrics (tiny sizes)."""
     from pandas_nb import make_checkpoints as mc
 
-    recipe = {"n": 8, "seed": 0, "preset": "tiny", "model": {"lambda_j": 1.0},
-              "train": {"steps": 3, "batch_size": 2, "val_every": 3, "seed": 0}}
-    monkeypatch.setitem(mc.RECIPES, "hand", recipe)
-    assert mc.main(["--families", "hand", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
+    rec = {"family": "hand", "data": {"n": 8, "seed": 0, "faces": 900, "scans": 0, "frames": 2},
+           "preset": "tiny", "model": {"lambda_j": 1.0}, "train": {"steps": 3, "batch_size": 2, "val_every": 3, "seed": 0}}
+    monkeypatch.setitem(mc.RECIPES, "hand", rec)
+    monkeypatch.setitem(mc.RECIPES, "hand_meanpool", {"base": "hand", "model": {"aggregator": "mean"}})
+    assert mc.main(["--names", "hand", "hand_meanpool", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
                     "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
     table = json.loads((tmp_path / "ck" / "metrics.json").read_text())
     entry = table["hand"]
-    assert entry["dataset_command"] == "python -m data_synth make --family hand --n 8 --seed 0 --out DIR"
+    command = "python -m data_synth make --family hand --n 8 --seed 0 --faces 900 --scans 0 --frames 2 --out DIR"
+    assert entry["dataset_command"] == command
     model = load_checkpoint(tmp_path / "ck" / "hand.pt", expected_fingerprint=entry["data_fingerprint"])
     assert model.checkpoint_info["metrics"]["test"] == entry["test"]
-    assert entry["file_bytes"] < 5_000_000
+    assert entry["file_bytes"] < 5_000_000 and entry["steps"] == 3 and entry["steps_per_second"] > 0
     assert 0 < entry["test_identity_baseline_rms_over_diag"] < 1
+    # the shipped form: no optimiser state, the dataset command instead of a machine path
+    ck = read_checkpoint(tmp_path / "ck" / "hand.pt")
+    assert ck["optimizer"] == {} and ck["data"]["path"] == command
+    # the ablation: the same data and training, the aggregator changed
+    ab = read_checkpoint(tmp_path / "ck" / "hand_meanpool.pt")
+    assert ab["model_config"].aggregator == "mean" and ab["model_config"].lambda_j == 1.0
+    assert ab["data"]["fingerprint"] == entry["data_fingerprint"] and table["hand_meanpool"]["steps"] == 3
+    # resuming from a shipped file continues with a fresh optimizer, and says so
+    ds_dir = next((tmp_path / "work").iterdir())
+    r = train(ds_dir, None, None, TrainConfig(steps=5, batch_size=2, val_every=5, seed=0), resume=ck["path"],
+              progress=False, cache_dir=False)
+    assert r.metrics["steps"] == 5 and r.metrics["resumed_fresh_optimizer"] is True
+
+
+def test_recipes_resolve_their_bases():
+    from pandas_nb import make_checkpoints as mc
+
+    hand = mc.recipe("hand")
+    assert hand["model_kind"] == "pandas" and hand["data"]["identities"] > 1 and hand["train"]["steps"] > 0
+    mean = mc.recipe("hand_meanpool")
+    assert mean["model"] == {**hand["model"], "aggregator": "mean"} and mean["data"] == hand["data"]
+    assert mc.model_config(mean).aggregator == "mean" and mc.model_config(hand).aggregator == "spectral"
+    book = {"a": {"family": "hand", "data": {"n": 5, "seed": 1}, "preset": "tiny", "model": {"width": 4},
+                  "train": {"steps": 2, "lr": 1e-3}},
+            "b": {"base": "a", "train": {"steps": 7}, "data": {"identities": 2}},
+            "c": {"base": "b", "model_kind": "other", "model": {"depth": 2}},
+            "x": {"base": "y"}, "y": {"base": "x"}}
+    b = mc.recipe("b", book)
+    assert b["train"] == {"steps": 7, "lr": 1e-3} and b["data"] == {"n": 5, "seed": 1, "identities": 2}
+    assert b["model"] == {"width": 4} and b["preset"] == "tiny"
+    c = mc.recipe("c", book)  # another model kind does not inherit the architecture
+    assert c["model"] == {"depth": 2} and "preset" not in c and c["train"]["steps"] == 7
+    assert mc.dataset_command(b) == ["-m", "data_synth", "make", "--family", "hand", "--n", "5", "--seed", "1",
+                                     "--identities", "2"]
+    with pytest.raises(ValueError, match="cycle"):
+        mc.recipe("x", book)
+    with pytest.raises(ValueError, match="no recipe 'z'"):
+        mc.recipe("z", book)
 
 
 def test_time_budget_stops_and_schedules_by_time(family):
@@ -165,7 +208,265 @@ def test_time_budget_stops_and_schedules_by_time(family):
     n = res.metrics["steps"]
     assert 3 <= n < 10**6 and len(res.curves["loss"]) == n
     lr = np.array(res.curves["lr"])
-    assert lr[2] == pytest.approx(1e-3, rel=0.2) and lr[-1] < 0.5e-3  # cosine over the budget
+    assert lr[1] == pytest.approx(1e-3)  # the end of the warm-up (counted in steps)
+    assert (np.diff(lr[2:]) <= 0).all() and lr[-1] < 0.5e-3  # then cosine over the budget's elapsed fraction
     assert res.metrics["train_seconds"] < 2.0 + 5.0
     with pytest.raises(ValueError, match="time_budget"):
         TrainConfig(time_budget=-1)
+
+
+def _reference_single_source_loop(ds, cfg, tc):
+    """The single-source training loop written out plainly: the weights seeded by ``seed``, the
+    targets of step t a ``randperm`` of the train split from the generator of ``(seed, 0, t)``."""
+    from pandas_nb.losses import pandas_loss
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.nn import PaNDaS
+    from pandas_nb.train import _step_generator
+
+    cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.source)))
+    torch.manual_seed(tc.seed)
+    model = PaNDaS(cfg).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    S = model.prepare(ds.source, ds.F, cache_dir=False)
+    idx = ds.split("train")
+    for step in range(tc.steps):
+        for group in opt.param_groups:
+            group["lr"] = tc.lr_at(step)
+        pick = idx[torch.randperm(len(idx), generator=_step_generator(tc.seed, 0, step))[: tc.batch_size].numpy()]
+        ctxs = [model.prepare(ds.V[i], ds.F, cache_dir=False) for i in pick]
+        T = torch.stack([c.verts for c in ctxs])
+        X, J = model.reconstruct(S, ctxs, S.component_centroids(T))
+        loss, _ = pandas_loss(X, T, J, S.edges, torch.stack([c.face_normals for c in ctxs]), cfg.lambda_n,
+                              cfg.coord_scale)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        opt.step()
+    return model
+
+
+def test_single_source_training_equals_the_plain_loop(family):
+    tc = _tc(seed=2, steps=8)
+    ref = _reference_single_source_loop(family, TINY, tc)
+    res = train(family, None, TINY, tc, progress=False, cache_dir=False)
+    assert _equal_weights(res.model, ref)
+
+
+class _Recorder:
+    """Wraps the training loss module's forward and records, per step, the dataset rows of the
+    source and of the targets (by vertex bytes) and the faces of the meshes encoded."""
+
+    def __init__(self, monkeypatch, ds):
+        from pandas_nb import train as train_mod
+
+        self.rows = {ds.V[i].tobytes(): i for i in range(len(ds.V))}
+        self.calls = []
+        forward = train_mod._ReconstructionLoss.forward
+
+        def record(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None, ctx_codes=None):
+            self.calls.append({"source": self.rows.get(ctx_S.V.tobytes(), ctx_S.n_faces),
+                               "targets": [self.rows.get(c.V.tobytes(), -1) for c in ctx_Ts],
+                               "source_faces": ctx_S.n_faces, "ctx_S": ctx_S, "ctx_Ts": list(ctx_Ts),
+                               "codes": None if ctx_codes is None else list(ctx_codes), "targets_V": targets})
+            return forward(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target, ctx_codes)
+
+        monkeypatch.setattr(train_mod._ReconstructionLoss, "forward", record)
+
+
+def test_several_sources_batch_by_source_and_report_per_identity(monkeypatch, tmp_path):
+    ds = bent_identities(n_per=8, identities=2, held_out=1)
+    rec = _Recorder(monkeypatch, ds)
+    tc = _tc(steps=12, batch_size=3, seed=1)
+    res = train(ds, tmp_path / "m.pt", TINY, tc, progress=False, cache_dir=False)
+    sources = set(ds.sources[:2].tolist())
+    train_rows = set(ds.split("train").tolist())
+    assert len(rec.calls) == 12
+    for c in rec.calls:  # one source per step, its own targets only, from the train split
+        assert c["source"] in sources
+        assert all(ds.source_of[t] == c["source"] and t in train_rows for t in c["targets"])
+    assert {c["source"] for c in rec.calls} == sources
+    m = res.metrics
+    # validation and test per identity; held-out identity decoded from its own rest pose
+    assert set(m["val"]["per_identity"]) == {"0", "1"} and set(m["test"]["per_identity"]) == {"0", "1"}
+    unseen = [i for i in ds.split("test_identities") if i not in ds.sources]
+    assert m["test_identities"]["n"] == len(unseen) and "per_identity" not in m["test_identities"]  # one identity
+    assert m["test_identities_over_test"] == pytest.approx(
+        m["test_identities"]["rms_over_diag_mean"] / m["test"]["rms_over_diag_mean"])
+    # the per-identity numbers are the scores of each identity's poses alone, from its own source
+    for k in ("0", "1"):
+        rows = [i for i in ds.split("test") if ds.identity_index[i] == int(k)]
+        alone = evaluate_reconstruction(res.model, ds, rows, cache_dir=False)
+        assert m["test"]["per_identity"][k]["rms_over_diag_mean"] == pytest.approx(alone["rms_over_diag_mean"], rel=1e-9)
+    src = ds.sources[2]
+    ref = []
+    model = res.model
+    S = model.prepare(ds.V[src], ds.F, cache_dir=False)
+    with torch.no_grad():
+        for i in unseen:
+            T = model.prepare(ds.V[i], ds.F, cache_dir=False)
+            X = model(S, T, centroids=torch.as_tensor(ds.V[i].mean(0, keepdims=True))).numpy()
+            ref.append(np.sqrt(((X - ds.V[i]) ** 2).sum(1).mean()) / np.linalg.norm(ds.V[i].max(0) - ds.V[i].min(0)))
+    assert m["test_identities"]["rms_over_diag_mean"] == pytest.approx(np.mean(ref), rel=1e-6)
+    ck = read_checkpoint(tmp_path / "m.pt")
+    assert ck["data"]["n_sources"] == 2 and ck["data"]["training_groups"] == ["identity 0", "identity 1"]
+
+
+def test_several_sources_resume_exactly(tmp_path):
+    ds = bent_identities(n_per=8, identities=2, held_out=0)
+    tc = _tc(steps=10, batch_size=3, seed=4)
+    full = train(ds, None, TINY, tc, progress=False, cache_dir=False).model
+    train(ds, tmp_path / "half.pt", TINY, tc, progress=False, cache_dir=False, stop_after=4)
+    again = train(ds, None, None, tc, resume=tmp_path / "half.pt", progress=False, cache_dir=False).model
+    assert _equal_weights(full, again)
+
+
+def test_validation_spreads_over_identities():
+    from pandas_nb.train import _spread
+
+    ident = {i: i // 10 for i in range(30)}
+    assert _spread(range(30), ident, 6) == [0, 1, 10, 11, 20, 21]
+    assert _spread(range(30), ident, 4) == [0, 1, 10, 20]
+    assert _spread(range(5), ident, 3) == [0, 1, 2]  # one identity: the first ones
+    assert _spread(range(3), ident, 8) == [0, 1, 2]
+
+
+def test_remeshed_sources_and_scan_like_encodings(monkeypatch, tmp_path):
+    from pandas_nb.augment import Triangulation
+
+    ds = bent_identities(n_per=8, identities=2, held_out=0, out=tmp_path / "data", remeshed_level=2)
+    (faces,) = ds.remeshed
+    rec = _Recorder(monkeypatch, ds)
+    tc = _tc(steps=16, batch_size=3, seed=0, remeshed_sources=(faces,), remeshed_poses=2, augment_faces=(faces,),
+             augment_poses=3, augment_fraction=1.0, augment_holes=1, augment_hole_radius=0.2)
+    res = train(ds, None, TINY, tc, progress=False, cache_dir=False)
+    assert np.isfinite(res.curves["loss"]).all()
+    remeshed = [c for c in rec.calls if c["source_faces"] == faces]
+    registered = [c for c in rec.calls if c["source_faces"] == len(ds.F)]
+    assert remeshed and registered and len(remeshed) + len(registered) == 16
+    # a remeshed source is identity k's rest pose carried onto the other mesh; its targets are training
+    # poses of k carried over the same way, and the loss compares with them
+    R = ds.remeshed[faces]
+    for c in remeshed:
+        S = c["ctx_S"]
+        k = [k for k, s in enumerate(ds.sources) if np.allclose(
+            Triangulation.from_mesh(ds.V[s], ds.F, R.V[R.source_row[R.pose_index == s][0]], R.F).pose(ds.V[s], ds.F)[0],
+            S.V)]
+        assert len(k) == 1
+        s = ds.sources[k[0]]
+        T = Triangulation.from_mesh(ds.V[s], ds.F, R.V[R.source_row[R.pose_index == s][0]], R.F)
+        carried = {i: T.pose(ds.V[i], ds.F)[0] for i in ds.split("train")}
+        for ctx in c["ctx_Ts"]:
+            hits = [i for i, X in carried.items() if np.allclose(X, ctx.V) and ds.source_of[i] == s]
+            assert len(hits) == 1 and hits[0] != s
+        assert c["codes"] is None
+    # scan-like encodings: another mesh (with a hole of its own) encoded, the loss on the registered pose
+    encoded = [(t, e) for c in registered if c["codes"] for t, e in zip(c["targets"], c["codes"])]
+    assert encoded and all(t >= 0 for t, _ in encoded)
+    for t, e in encoded:
+        assert e.n_faces < faces and len(e.V) < len(R.V[0])  # the hole took faces and vertices
+        assert np.abs(e.V.mean(0) - ds.V[t].mean(0)).max() < 0.1 * np.linalg.norm(np.ptp(ds.V[t], 0))
+    assert len({e.F.tobytes() for _, e in encoded}) > 1  # holes differ from pose to pose
+    # deterministic: the same run again draws and encodes the same
+    again = train(ds, None, TINY, tc, progress=False, cache_dir=False)
+    assert _equal_weights(res.model, again.model)
+    # another model kind with a global code trains on the scan-like encodings too
+    from pandas_nb.config import NJFConfig
+
+    njf = train(ds, None, NJFConfig.preset("tiny"), dataclasses.replace(tc, steps=4, remeshed_sources=()),
+                progress=False, cache_dir=False)
+    assert np.isfinite(njf.curves["loss"]).all()
+    with pytest.raises(ValueError, match="no remeshed variant with 999 faces"):
+        train(ds, None, TINY, _tc(steps=1, remeshed_sources=(999,)), progress=False, cache_dir=False)
+    with pytest.raises(ValueError, match="face counts"):
+        TrainConfig(augment_faces=1000)
+
+
+def _write_folder(path, ds, rows, names):
+    from pandas_nb.mesh import save_mesh
+
+    path.mkdir(parents=True, exist_ok=True)
+    for i, name in zip(rows, names):
+        save_mesh(path / name, ds.V[i], ds.F)
+
+
+def test_cli_trains_on_a_mesh_folder_and_prints_its_held_out_error(family, tmp_path, capsys):
+    _write_folder(tmp_path / "walk", family, range(12), [f"frame_{i:02d}.obj" for i in range(11)] + ["rest.obj"])
+    out = tmp_path / "f.pt"
+    rc = cli_main(["--data", str(tmp_path / "walk"), "--out", str(out), "--steps", "4", "--preset", "tiny",
+                   "--val-every", "2", "--quiet", "--cache-dir", str(tmp_path / "cache"), "--source-name", "rest.obj",
+                   "--val-fraction", "0.2", "--test-fraction", "0.2", "--split-seed", "3"])
+    assert rc == 0
+    log = capsys.readouterr().out
+    assert "trained 4 steps" in log and "held-out error, test: RMS/diag mean" in log and "(n=2)" in log
+    ck = read_checkpoint(out)
+    assert ck["data"]["n_val"] == 2 and ck["data"]["n_test"] == 2 and ck["data"]["n_train"] == 8
+    assert np.isfinite(ck["curves"]["val_rms_over_diag"]).all() and ck["curves"]["val_step"] == [0, 2, 4]
+    # several sources named by a manifest; the held-out one is scored on its own rest pose
+    ids = bent_identities(n_per=6, identities=2, held_out=1)
+    names = [f"{'abc'[ids.identity_index[i]]}_{i:02d}.obj" for i in range(len(ids.V))]
+    _write_folder(tmp_path / "ids", ids, range(len(ids.V)), names)
+    (tmp_path / "ids" / "sources.json").write_text(json.dumps(
+        {"sources": {names[s]: [f"{'abc'[k]}_*"] for k, s in enumerate(ids.sources)}, "held_out": [names[12]]}))
+    rc = cli_main(["--data", str(tmp_path / "ids"), "--out", str(tmp_path / "i.pt"), "--steps", "3", "--preset", "tiny",
+                   "--quiet", "--cache-dir", str(tmp_path / "cache"), "--test-fraction", "0.2"])
+    assert rc == 0
+    log = capsys.readouterr().out
+    assert "held-out identities: RMS/diag mean" in log and "(n=5)" in log and "per identity" in log
+
+
+@pytest.mark.parametrize("case, match", [
+    ("empty", "empty folder"),
+    ("one", "a folder of one mesh"),
+    ("connectivity", "b.obj: connectivity differs from a.obj"),
+    ("degenerate", "b.obj: 2 faces have zero area.*pass --clean"),
+    ("source", "no mesh file named 'rest.obj'"),
+])
+def test_cli_mesh_folder_errors_exit_2_naming_the_file(family, tmp_path, capsys, case, match):
+    from pandas_nb.mesh import save_mesh
+
+    d = tmp_path / case
+    d.mkdir()
+    V, F = family.V, family.F
+    if case != "empty":
+        save_mesh(d / "a.obj", V[0], F)
+    if case in ("connectivity", "degenerate", "source"):
+        X = V[1].copy()
+        if case == "degenerate":  # a vertex moved onto its neighbour: the two faces of their edge are flat
+            X[F[0, 1]] = X[F[0, 0]]
+        save_mesh(d / "b.obj", X, F[:, [0, 2, 1]] if case == "connectivity" else F)
+    args = ["--data", str(d), "--out", str(tmp_path / "x.pt"), "--steps", "1", "--preset", "tiny", "--quiet"]
+    assert cli_main(args + (["--source-name", "rest.obj"] if case == "source" else [])) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and re.search(match, err), err
+    assert not (tmp_path / "x.pt").exists()
+
+
+def test_report_names_the_held_out_split_it_prints():
+    from pandas_nb.train import report
+
+    s = {"n": 3, "rms_over_diag_mean": 0.0123}
+    per = {**s, "per_identity": {"0": {**s, "rms_over_diag_mean": 0.01}, "1": {**s, "rms_over_diag_mean": 0.02}}}
+    text = report({"steps": 10, "train_seconds": 5.0, "val": s}, "m.pt")
+    assert text.splitlines() == ["trained 10 steps in 5.0 s (2.00 steps/s); checkpoint m.pt",
+                                 "held-out error, validation (no test split): RMS/diag mean 1.2300% (n=3)"]
+    text = report({"steps": 10, "train_seconds": 5.0, "val": s, "test": per, "test_identities": s})
+    assert "validation" not in text and "test: RMS/diag mean 1.2300% (n=3), per identity 1.0000% .. 2.0000% over 2" in text
+    assert "held-out identities: RMS/diag mean 1.2300%" in text
+    assert "no held-out shapes" in report({"steps": 0, "train_seconds": 0.0})
+
+
+def test_another_model_kind_trains_through_the_same_loop(tmp_path):
+    from pandas_nb import make_checkpoints as mc
+    from pandas_nb.config import NJFConfig
+
+    ds = bent_identities(n_per=6, identities=2, held_out=1)
+    res = train(ds, tmp_path / "njf.pt", NJFConfig.preset("tiny"), _tc(steps=6, batch_size=2), progress=False,
+                cache_dir=False)
+    ck = read_checkpoint(tmp_path / "njf.pt")
+    assert ck["model_kind"] == "njf" and ck["step"] == 6 and np.isfinite(res.curves["loss"]).all()
+    assert set(res.metrics["test"]["per_identity"]) == {"0", "1"} and res.metrics["test_identities"]["n"] == 5
+    rec = mc.recipe("njf_hand")
+    cfg = mc.model_config(rec)
+    assert isinstance(cfg, NJFConfig) and cfg == NJFConfig.preset("cpu-fast")
+    assert rec["data"] == mc.recipe("hand")["data"] and rec["train"] == mc.recipe("hand")["train"]
+    assert rec["nproc"] == mc.recipe("hand")["nproc"]
