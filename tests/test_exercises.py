@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson06, lesson07
+from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07
 
 
 @pytest.fixture(scope="module")
@@ -113,6 +113,43 @@ def shipped():
 @pytest.fixture(scope="module")
 def fist(hand):
     return data_synth.sequence(hand, "fist", 2)[1][-1]
+
+
+def test_lesson05(hand):
+    import tempfile
+
+    from pandas_nb.dataset import load_dataset
+
+    ds = load_dataset(data_synth.make_dataset("hand", n=24, seed=0, out=tempfile.mkdtemp(), progress=False))
+    b = lesson05.val_baseline(ds)
+    assert 0.01 < b < 0.3
+    assert graded(checks.val_baseline, b, ds) and not graded(checks.val_baseline, 100 * b, ds)
+    T = ds.V[ds.split("test")[0]]
+    term = lesson05.identity_normal_term(ds.source, T, ds.F)
+    J = torch.eye(3, dtype=torch.float64).expand(len(ds.F), 3, 3)
+    from pandas_nb.losses import normal_cosine_loss
+    from pandas_nb.mesh import face_normals
+
+    edges = torch.as_tensor(np.stack([ds.source[ds.F[:, 1]] - ds.source[ds.F[:, 0]],
+                                      ds.source[ds.F[:, 2]] - ds.source[ds.F[:, 0]]], axis=1))
+    ref = float(normal_cosine_loss(J, edges, torch.as_tensor(face_normals(T, ds.F))))
+    assert term == pytest.approx(ref, rel=1e-9) and term > 0.01
+    assert graded(checks.identity_normal_term, term, ds.source, T, ds.F)
+    assert not graded(checks.identity_normal_term, 0.0, ds.source, T, ds.F)
+    lam = lesson05.lambda_raw(1e-4, 1.389)
+    assert lam == pytest.approx(1.929e-4, rel=1e-3)
+    assert graded(checks.lambda_raw, lam, 1e-4, 1.389) and not graded(checks.lambda_raw, 1e-4 / 1.389 ** 2, 1e-4, 1.389)
+
+
+def test_lesson05_louder_normal_term_lowers_the_normal_term():
+    from pandas_nb.config import PaNDaSConfig, TrainConfig
+
+    from conftest import bent_family
+
+    ds = bent_family()
+    out = lesson05.louder_normal_term(ds, PaNDaSConfig.preset("tiny", lambda_n=1e-2),
+                                      TrainConfig(steps=30, batch_size=2, lr=3e-3, val_every=30, seed=0), factor=100.0)
+    assert out["louder"]["normal"] < out["off"]["normal"]
 
 
 def test_lesson06(hand, shipped, fist):

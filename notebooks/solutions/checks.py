@@ -331,3 +331,41 @@ def thumb_direction(my_direction, coords, poses, hand):
     if got == ref + 1:
         return False, f"{got}: count from 0 (d_1 is index 0)"
     return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"
+
+
+# ------------------------------------------------------------------ 05 training
+
+
+@exercise(1, "put the validation split's identity baseline (a fraction, not %) in my_val_baseline")
+def val_baseline(my_val_baseline, ds):
+    from pandas_nb.metrics import rms_over_diag
+
+    ref = float(np.mean([rms_over_diag(ds.source, ds.V[i], align="centroid") for i in ds.split("val")]))
+    got = float(my_val_baseline)
+    if abs(got - ref) < 1e-6 * max(ref, 1e-12) + 1e-12:
+        return True, f"{100 * ref:.2f}% of the diagonal over {len(ds.split('val'))} poses"
+    if abs(got - 100 * ref) < 1e-4 * 100 * ref:
+        return False, f"{got:.3f} is in %: give the fraction ({ref:.5f})"
+    return False, f"{got:.5f}, expected {ref:.5f}: the source against each val pose, align='centroid', then the mean"
+
+
+@exercise(2, "put the normal term of identity Jacobians in my_normal_term")
+def identity_normal_term(my_normal_term, V_S, T, F):
+    from pandas_nb.mesh import face_normals
+
+    ref = float(np.mean(1.0 - (face_normals(V_S, F) * face_normals(T, F)).sum(1)))
+    got = float(my_normal_term)
+    if abs(got - ref) < 1e-9 + 1e-6 * ref:
+        return True, f"{ref:.4f}: with J = I every face keeps its source normal, n_j(I) = n_j(S)"
+    return False, f"{got:.5f}, expected {ref:.5f}: the mean over faces of 1 - n_j(T) . n_j(S)"
+
+
+@exercise(3, "put the normal-term weight on raw coordinates in my_lambda_raw")
+def lambda_raw(my_lambda_raw, lambda_n, diag):
+    ref = lambda_n * diag ** 2
+    got = float(my_lambda_raw)
+    if abs(got - ref) < 1e-9 * ref:
+        return True, f"{ref:.3e} = lambda_n s^2: multiplying the loss by s^2 puts the vertex term on raw coordinates"
+    if abs(got - lambda_n / diag ** 2) < 1e-9 * ref:
+        return False, "that is lambda_n / s^2: the vertex term is divided by s^2, so the whole loss is multiplied by s^2"
+    return False, f"{got:.3e}, expected {ref:.3e}"
