@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import appendix_a1, checks, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07
+from solutions import appendix_a1, checks, lesson00, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07
 
 
 @pytest.fixture(scope="module")
@@ -113,6 +113,27 @@ def shipped():
 @pytest.fixture(scope="module")
 def fist(hand):
     return data_synth.sequence(hand, "fist", 2)[1][-1]
+
+
+def test_lesson00(hand, shipped, fist):
+    from pandas_nb import interpolate
+    from pandas_nb.masks import mask_from_parts
+
+    V, F = hand.V, hand.F
+    mask = mask_from_parts(F, hand.labels, hand.part_groups["index"], hand.part_names)
+    local = interpolate.Interpolator(shipped, (V, F), (fist, F), mask=mask)
+    n = lesson00.identity_faces(local)
+    assert n == int((mask == 0).sum())
+    assert graded(checks.identity_faces, n, local) and not graded(checks.identity_faces, len(F) - n, local)
+    X = local.frame(1.0)
+    exact = data_synth.partial_pose(hand, data_synth.sequence_params(hand, "fist", 2)[-1], ["index"])[1]
+    worst = lesson00.worst_part(X, exact, hand)
+    assert worst.startswith("index")                   # the error is where the mask is
+    assert graded(checks.worst_part, worst, X, exact, hand) and not graded(checks.worst_part, "palm", X, exact, hand)
+    mix = lesson00.other_mix(shipped, hand)
+    assert mix["pandas"] < mix["pinch"] and mix["pandas"] < mix["fist"]
+    assert graded(checks.other_mix, mix["pandas"], shipped, hand)
+    assert not graded(checks.other_mix, mix["pandas"] / 100, shipped, hand)
 
 
 def test_lesson05(hand):
@@ -234,3 +255,4 @@ def test_appendix_a1(hand, shipped, fist):
     editor = MaskEditor(V, F, center=0, radius=0.3)
     stale = appendix_a1.unfollowed_player(editor, JacobianInterpolation(V, fist, F))
     assert stale["stale"] > 1e-3 and stale["after_refresh"] < 1e-12
+

@@ -2,6 +2,7 @@
 widget views or widget state, no object reprs, no run metadata, every code cell run in order."""
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,25 @@ def test_clean_keeps_widget_pictures_only():
     cell.outputs.append(new_output("execute_result", data={"text/plain": "<torch._C.Generator at 0x7f64b5929470>"},
                                    execution_count=1))
     assert mk.problems(nb) == ["cell 0: an object repr '<torch._C.Generator at 0x7f64b5929470>'"]
+
+
+def _code(path):
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    return "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_lessons_read_the_short_run_switch_through_the_library(path):
+    """No ``if FAST:`` in a lesson: sizes come from ``pandas_nb.course.course_sizes()``."""
+    code = _code(path)
+    assert "PANDAS_NB_FAST" not in code and not re.search(r"\bFAST\b", code) and "os.environ" not in code
+
+
+def test_overview_links_every_notebook():
+    """The map of notebook 00 links every other notebook of the course, and only notebooks that exist."""
+    nb = json.loads((REPO / "notebooks" / "00_overview.ipynb").read_text(encoding="utf-8"))
+    text = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
+    linked = set(re.findall(r"\]\(([\w.-]+\.ipynb)\)", text))
+    names = {p.name for p in NOTEBOOKS} - {"00_overview.ipynb"}
+    assert linked <= {p.name for p in NOTEBOOKS}, f"links to missing notebooks: {sorted(linked - names)}"
+    assert names <= linked, f"notebooks missing from the map of 00_overview: {sorted(names - linked)}"

@@ -195,7 +195,6 @@ def diffused_channel(my_diffused, model, ctx, c):
     return False, f"relative error {err:.2e}; use t = max(learned time, 1e-8) and the mass-weighted projection"
 
 
-
 # ------------------------------------------------------------------ A1 widgets tour
 
 
@@ -241,6 +240,47 @@ def code_along(my_code, stats):
     if np.abs(got - (stats.mean + 1.5 * stats.directions[0])).max() < 1e-9 * np.abs(ref).max():
         return False, "the slider counts standard deviations: multiply the direction by 1.5 sigma_1"
     return False, f"relative error {err:.2e}; the code is mean + s sigma_1 d_1"
+
+
+# ------------------------------------------------------------------ 00 overview
+
+
+@exercise(1, "put the number of faces with J exactly the identity in my_identity_faces")
+def identity_faces(my_identity_faces, local):
+    _, J = local.frame(1.0, return_jacobians=True)
+    ref = int(np.all(J == np.eye(3), axis=(1, 2)).sum())
+    zero = int((local.mask == 0).sum())
+    got = int(my_identity_faces)
+    if got == ref:
+        return True, f"{ref} faces: exactly those with M_j = 0 ({zero} of them), whose code is zero"
+    if got == len(local.mask) - ref:
+        return False, f"{got} is the number of faces that are *not* the identity"
+    return False, f"{got}, expected {ref}; compare J with np.eye(3) exactly (==), face by face"
+
+
+@exercise(2, "put the name of the part farthest from the exact partial pose in my_worst_part")
+def worst_part(my_worst_part, X, exact, hand):
+    d = np.linalg.norm(np.asarray(X) - np.asarray(exact), axis=1)
+    means = {name: d[hand.labels == k].mean() for k, name in enumerate(hand.part_names) if (hand.labels == k).any()}
+    ref = max(means, key=means.get)
+    if my_worst_part == ref:
+        return True, f"{ref}: mean distance {100 * means[ref] / np.linalg.norm(np.ptp(hand.V, axis=0)):.2f}% of the diagonal"
+    if my_worst_part not in means:
+        return False, f"{my_worst_part!r} is not a part name; they are {list(means)}"
+    return False, f"{my_worst_part} has a mean of {means[my_worst_part]:.4f}, {ref} has {means[ref]:.4f}"
+
+
+@exercise(3, "put the RMS (% of the diagonal) of the other mix against its exact pose in my_mix_error")
+def other_mix(my_mix_error, model, hand):
+    from .lesson00 import other_mix as solution
+
+    ref = solution(model, hand)["pandas"]
+    got = float(my_mix_error)
+    if abs(got - ref) < 1e-3 * ref:
+        return True, f"{got:.2f}% of the diagonal"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref:.3f}: thumb from the fist, fingers from the pinch, the rest at rest"
 
 
 # ------------------------------------------------------------------ 06 masked interpolation
