@@ -482,3 +482,24 @@ def test_plot_lines_and_bars_draw_and_check_input():
         plot_bars({"g1": {"a": 1.0}, "g2": {"b": 1.0}})
     with pytest.raises(ValueError, match="positive"):
         plot_bars({"a": 0.0}, log=True)
+
+
+def test_saved_pictures_of_widgets_are_titled(sphere, monkeypatch):
+    import base64
+
+    import pandas_nb.viz.viewer as viewer
+
+    V, F = sphere()
+    untitled = _png_pixels(base64.b64decode(plot(V, F)._repr_mimebundle_()["image/png"]))
+    titled = _png_pixels(base64.b64decode(plot(V, F, title="a sphere")._repr_mimebundle_()["image/png"]))
+    again = _png_pixels(base64.b64decode(plot(V, F)._repr_mimebundle_()["image/png"]))
+    top = slice(0, titled.shape[0] // 10)                      # the title's band
+    assert untitled.shape == titled.shape and np.array_equal(untitled, again)
+    assert np.abs(titled[top] - untitled[top]).max() > 0.5     # dark text where the untitled picture has none
+    seen = []
+    real = viewer.render_row
+    monkeypatch.setattr(viewer, "render_row", lambda *a, **k: seen.append(k["titles"]) or real(*a, **k))
+    MaskEditor(V, F, center=0, radius=0.3)._repr_mimebundle_()
+    PoseMixer(V, F, lambda a: V, regions=["top"], targets=["big"])._repr_mimebundle_()
+    CodeExplorer(V, F, lambda z: V, np.zeros(2), np.eye(2), np.ones(2), title="PC walk")._repr_mimebundle_()
+    assert seen == [["painted mask (red: M = 1)"], ["mixed pose"], ["PC walk"]]

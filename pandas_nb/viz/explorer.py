@@ -40,7 +40,8 @@ class CodeExplorer:
         n_sliders: how many directions get a slider (default min(k, 5)).
         span: slider range is [-span, span] standard deviations.
         c: colours, see :func:`pandas_nb.viz.plot`.
-        **view: options of :func:`pandas_nb.viz.plot`.
+        **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
+            ``"decoded code"``).
 
     Attributes:
         sliders (list of FloatSlider), viewer, widget, code ((r,) current), vertices ((n, 3)).
@@ -68,7 +69,7 @@ class CodeExplorer:
             raise ValueError(f"n_sliders must be in 1..{D.shape[0]}, got {n_sliders}")
         self.decode, self.mean, self.directions, self.stddevs = decode, mean, D[:k], sd[:k]
         view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, c, **view)
+        self.viewer = Viewer(self.V, self.F, c, **{"title": "decoded code", **view})
         self.sliders = [W.FloatSlider(value=0.0, min=-float(span), max=float(span), step=0.05,
                                       description=f"PC {i + 1}", readout_format=".2f",
                                       continuous_update=True) for i in range(k)]
@@ -112,4 +113,4 @@ class CodeExplorer:
     def _repr_mimebundle_(self, **kwargs):
         from .viewer import widget_bundle
 
-        return widget_bundle(self.widget, [self.viewer], **kwargs)
+        return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

@@ -57,7 +57,8 @@ class MaskEditor:
         falloff: initial falloff width (default 0).
         center: initial ball centre vertex or None (no ball until one is picked).
         geodesic: ``"heat"`` or ``"exact"`` (see :class:`pandas_nb.masks.GeodesicDistance`).
-        **view: options of :func:`pandas_nb.viz.plot`.
+        **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
+            ``"painted mask (red: M = 1)"``).
 
     Attributes:
         mask_vertices: (n,) float64 in [0, 1], the mask shown on the vertices.
@@ -97,7 +98,7 @@ class MaskEditor:
 
         view.setdefault("controls", False)
         view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **view)
+        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **{"title": "painted mask (red: M = 1)", **view})
         self.part_boxes = [W.Checkbox(value=False, description=name, indent=False,
                                       layout=W.Layout(width="auto"))
                            for name in self.part_names]
@@ -247,4 +248,4 @@ class MaskEditor:
     def _repr_mimebundle_(self, **kwargs):
         from .viewer import widget_bundle
 
-        return widget_bundle(self.widget, [self.viewer], **kwargs)
+        return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

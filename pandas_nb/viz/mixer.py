@@ -22,7 +22,8 @@ class PoseMixer:
         targets: list of target pose names offered in every dropdown.
         c: colours of the mixed shape (e.g. (n,) region labels), see :func:`pandas_nb.viz.plot`.
         initial: optional dict region -> target name to start from.
-        **view: options of :func:`pandas_nb.viz.plot`.
+        **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
+            ``"mixed pose"``).
 
     Attributes:
         dropdowns: dict region -> ``Dropdown``; viewer; widget; assignment (current dict);
@@ -48,7 +49,7 @@ class PoseMixer:
             raise ValueError(f"initial assignment {bad} names unknown regions or targets")
         self.mix = mix
         view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, c, **view)
+        self.viewer = Viewer(self.V, self.F, c, **{"title": "mixed pose", **view})
         self.dropdowns = {
             r: W.Dropdown(options=[SOURCE, *targets], value=initial.get(r) or SOURCE, description=r,
                           style={"description_width": "initial"})
@@ -85,4 +86,4 @@ class PoseMixer:
     def _repr_mimebundle_(self, **kwargs):
         from .viewer import widget_bundle
 
-        return widget_bundle(self.widget, [self.viewer], **kwargs)
+        return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

@@ -63,11 +63,12 @@ class Viewer:
     def __init__(self, V, F, c=None, *, flat=True, wireframe=False, wire_color="#222222",
                  cmap="viridis", vmin=None, vmax=None, on=None, width=360, height=360,
                  background="#ffffff", elev=15.0, azim=30.0, fov=30.0, camera=None,
-                 controls=True, static_fallback=True):
+                 controls=True, static_fallback=True, title=None):
         import ipywidgets as W
         import pythreejs as p3
 
         self.V, self.F = check_mesh(V, F)
+        self.title = None if title is None else str(title)
         self.flat = bool(flat)
         self.cmap, self.vmin, self.vmax = cmap, vmin, vmax
         self.elev, self.azim = float(elev), float(azim)
@@ -175,7 +176,8 @@ class Viewer:
                       wireframe=self.wire.visible, background=self.background, **kwargs)
 
     def _repr_mimebundle_(self, **kwargs):
-        return widget_bundle(self.widget, [self] if self.static_fallback else [], **kwargs)
+        return widget_bundle(self.widget, [self] if self.static_fallback else [],
+                             titles=None if self.title is None else [self.title], **kwargs)
 
 
 def widget_bundle(widget, viewers, titles=None, picture=None, **kwargs):
@@ -230,7 +232,8 @@ def plot(V, F, c=None, **shading):
         **shading: keyword options of :class:`Viewer`: ``flat`` (True), ``wireframe`` (False),
             ``wire_color``, ``cmap`` ("viridis"), ``vmin``, ``vmax``, ``on``, ``width``, ``height``,
             ``background``, ``elev``, ``azim``, ``fov``, ``camera`` (share one), ``controls``
-            (show the wireframe checkbox), ``static_fallback`` (PNG in the saved output).
+            (show the wireframe checkbox), ``static_fallback`` (PNG in the saved output),
+            ``title`` (the saved picture's title).
 
     Returns:
         :class:`Viewer`; display it (last expression of a cell) and call ``.update(...)``.
