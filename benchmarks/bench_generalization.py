@@ -111,16 +111,20 @@ def remesh(run, ds, n_poses, base):
     available = getattr(ds, "remeshed", {}) or {}
     for faces in (1000, 3000):
         if faces in available:
+            # every remeshed test pose among the first ones, decoded on its own identity's remeshed rest pose
             R = available[faces]
-            rows = [r for r in range(len(R.pose_index)) if R.identity_index[r] == 0 and R.pose_index[r] in set(test)]
-            src = R.V[R.source_row[rows[0]]]
-            truths = R.V[rows]
+            wanted = {int(i) for i in test}
+            rows = [r for r in range(len(R.pose_index)) if int(R.pose_index[r]) in wanted]
             F = R.F
+            err = []
+            for src_row in sorted({int(R.source_row[r]) for r in rows}):
+                mine = [r for r in rows if int(R.source_row[r]) == src_row]
+                err += run.errors((R.V[src_row], F), [(R.V[r], F) for r in mine], R.V[mine])
         else:
             T = data_synth.make_template(ds.family, faces=faces, identity=ds.meta.get("generator", {}).get("identity"))
             src, F = np.array(T.V), np.array(T.F)
             truths = T.pose(ds.params[test])
-        err = run.errors((src, F), [(X, F) for X in truths], truths)
+            err = run.errors((src, F), [(X, F) for X in truths], truths)
         out[faces] = (np.mean(err), len(F))
         run.record("remesh_source", "pandas", "rms_over_diag", np.mean(err), faces=int(len(F)), n=len(err))
         run.record("remesh_source", "pandas", "ratio_to_training_resolution", np.mean(err) / base, faces=int(len(F)))
