@@ -6,7 +6,8 @@ Main entry points (see :mod:`data_synth.api`):
   ``F (m,3)``, ``weights (n,J)``, ``labels (n,)``, ``part_names``, ``dof_names``, ``limits (P,2)``;
   ``Template.pose(params (P,) or (B,P)) -> (n,3) or (B,n,3)``.
 - :func:`sample_poses` ``(template, n, rng) -> (n,P)``; :func:`sequence` ``(template, name, frames)``;
-  :func:`partial_pose` ``(template, params, parts)``; :func:`scan` ``(template, params, seed)``.
+  :func:`partial_pose` ``(template, params, parts)``; :func:`scan` ``(template, params, seed)``;
+  :func:`non_manifold` ``(V, F)``, a raw copy of a surface (doubled faces, fins, a seam).
 - :func:`make_dataset` ``(family, n, seed, out)`` writes the dataset folder read by
   :func:`pandas_nb.dataset.load_dataset`; the CLI is ``python -m data_synth make``. The family
   ``"ict_face"`` is the shipped ICT FaceKit face posed by its blendshapes (:mod:`data_synth.ict`).
@@ -36,6 +37,6 @@ __all__ = [
 ]
 from .dataset import make_dataset  # noqa: E402
 from .ict import ICT_FAMILY, make_ict_dataset  # noqa: E402
-from .scan import scan  # noqa: E402
+from .scan import non_manifold, scan  # noqa: E402
 
-__all__ += ["ICT_FAMILY", "make_dataset", "make_ict_dataset", "scan"]
+__all__ += ["ICT_FAMILY", "make_dataset", "make_ict_dataset", "non_manifold", "scan"]

@@ -10,6 +10,10 @@ the bounding-box diagonal), cuts ``holes`` holes (all faces touching vertices wi
 graph-geodesic distance ``hole_radius * diag`` of random centres; the largest remaining piece is
 kept), and applies a random rigid map ``x -> R x + t`` (rotation angle up to ``max_angle``
 degrees, translation up to ``max_shift * diag``), which is stored so the scan can be aligned back.
+
+:func:`non_manifold` makes a copy of a surface with the defects of raw scan exports (faces stacked
+twice, fins, patches that share no vertices), for targets that only need to be encoded
+(:meth:`pandas_nb.nn.model.PaNDaS.prepare_target`).
 """
 
 from __future__ import annotations
@@ -96,3 +100,64 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     info = {"noise": float(noise), "holes": int(holes), "hole_radius": float(hole_radius), "diag": diag,
             "faces_requested": int(faces)}
     return Scan(V=V, F=F, pose_index=-1, rotation=R, translation=t, info=info)
+
+
+def non_manifold(V, F, seed=0, doubled=0.02, fins=0.01, split=True):
+    """A copy of the surface ``(V, F)`` with the defects of raw scan exports, and almost the same geometry.
+
+    Three defects, each optional:
+
+    - ``doubled``: that share of the faces is repeated with the opposite orientation (its edges
+      then belong to four faces);
+    - ``fins``: on that share of the faces, a thin triangle stands on the face's first edge, its
+      apex half the edge's length off the surface along the face normal (the edge then belongs to
+      three faces, and the apex is a new vertex);
+    - ``split``: the faces whose centroid lies beyond the median ``x`` get their own copies of the
+      vertices they share with the others, so the surface becomes two components that touch along
+      a seam (two patches exported separately).
+
+    The result fails :func:`pandas_nb.mesh.validate_mesh` (non-manifold edges); every original
+    point of the surface is still on it.
+
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces (a manifold mesh).
+        seed: which faces are doubled and carry fins.
+        doubled, fins: shares of the faces, in [0, 1] (at least one face each when > 0).
+        split: cut the surface into two patches along a seam.
+
+    Returns:
+        ``V' (n', 3) float64``, ``F' (m', 3) int64``: the original vertices first (``V'[:n] == V``),
+        then the seam copies, then the fin apexes; the original faces first (re-indexed on the
+        split side), then the doubled ones, then the fins.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise ValueError(f"non_manifold: expected V (n, 3) and F (m, 3) with m >= 1, got {V.shape} and {F.shape}")
+    if not (0 <= doubled <= 1 and 0 <= fins <= 1):
+        raise ValueError(f"non_manifold: doubled and fins are shares in [0, 1], got {doubled} and {fins}")
+    rng = np.random.default_rng(seed)
+    faces = F.copy()
+    verts = [V]
+    if split:
+        beyond = V[F].mean(axis=1)[:, 0] > np.median(V[:, 0])
+        seam = np.intersect1d(F[beyond], F[~beyond])
+        copy_of = np.arange(len(V))
+        copy_of[seam] = len(V) + np.arange(len(seam))
+        faces[beyond] = copy_of[F[beyond]]
+        verts.append(V[seam])
+    n_now = sum(len(v) for v in verts)
+    extra = [faces]
+    if doubled > 0:
+        picked = rng.choice(len(F), max(1, int(round(doubled * len(F)))), replace=False)
+        extra.append(faces[picked][:, [0, 2, 1]])
+    if fins > 0:
+        picked = rng.choice(len(F), max(1, int(round(fins * len(F)))), replace=False)
+        W = np.concatenate(verts)
+        a, b, c = (faces[picked, k] for k in range(3))
+        normal = np.cross(W[b] - W[a], W[c] - W[a])
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+        apex = 0.5 * (W[a] + W[b]) + 0.5 * np.linalg.norm(W[b] - W[a], axis=1, keepdims=True) * normal
+        verts.append(apex)
+        extra.append(np.stack([a, b, n_now + np.arange(len(picked))], axis=1))
+    return np.concatenate(verts), np.concatenate(extra)

@@ -217,6 +217,53 @@ def test_scan_lies_on_posed_surface():
     assert len(igl.boundary_facets(noisy.F)[0]) > 0  # holes are open boundaries
 
 
+def test_non_manifold_copy_has_the_defects_and_the_surface():
+    from pandas_nb.mesh import validate_mesh
+    from pandas_nb.metrics import point_to_surface
+
+    T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    V, F = T.V, T.F
+    W, G = data_synth.non_manifold(V, F, seed=3, doubled=0.02, fins=0.01)
+    with pytest.raises(ValueError, match="non-manifold edges"):
+        validate_mesh(W, G)
+    n_doubled, n_fins = round(0.02 * len(F)), round(0.01 * len(F))
+    assert len(G) == len(F) + n_doubled + n_fins
+    np.testing.assert_array_equal(W[: len(V)], V)
+    # the original faces are still there, on the same positions (the split side on copies)
+    np.testing.assert_allclose(W[G[: len(F)]], V[F])
+    # doubled faces: the same triangle with the other orientation, so their normals are opposite
+    doubled = G[len(F): len(F) + n_doubled]
+    seen = {tuple(sorted(f)): f for f in G[: len(F)].tolist()}
+    assert all(tuple(sorted(f)) in seen for f in doubled.tolist())
+    n = lambda f: np.cross(W[f[:, 1]] - W[f[:, 0]], W[f[:, 2]] - W[f[:, 0]])  # noqa: E731
+    originals = np.array([seen[tuple(sorted(f))] for f in doubled.tolist()])
+    assert np.all((n(doubled) * n(originals)).sum(1) < 0)
+    # fins: each apex is a new vertex half an edge length above the edge's midpoint, along the normal
+    # of the face the fin stands on (whose first edge it shares)
+    fins = G[len(F) + n_doubled:]
+    base = np.array([next(f for f in G[: len(F)].tolist() if f[:2] == fin[:2]) for fin in fins.tolist()])
+    normal = n(base) / np.linalg.norm(n(base), axis=1, keepdims=True)
+    edge = np.linalg.norm(W[fins[:, 1]] - W[fins[:, 0]], axis=1)
+    np.testing.assert_allclose(W[fins[:, 2]] - 0.5 * (W[fins[:, 0]] + W[fins[:, 1]]), 0.5 * edge[:, None] * normal,
+                               atol=1e-12)
+    # the seam: the two sides share no vertex index, the shared vertices are copied in place
+    beyond = V[F].mean(1)[:, 0] > np.median(V[:, 0])
+    seam = np.intersect1d(F[beyond], F[~beyond])
+    assert len(seam) > 10 and len(W) == len(V) + len(seam) + n_fins
+    np.testing.assert_array_equal(W[len(V): len(V) + len(seam)], V[seam])
+    assert np.intersect1d(G[: len(F)][beyond], G[: len(F)][~beyond]).size == 0
+    # everything but the fins lies on the original surface
+    assert point_to_surface(W[: len(W) - n_fins], V, F).max() < 1e-12
+    # without defects it is the same mesh; bad input is refused
+    W0, G0 = data_synth.non_manifold(V, F, doubled=0, fins=0, split=False)
+    np.testing.assert_array_equal(W0, V)
+    np.testing.assert_array_equal(G0, F)
+    with pytest.raises(ValueError, match="shares in"):
+        data_synth.non_manifold(V, F, fins=2.0)
+    with pytest.raises(ValueError, match=r"\(m, 3\)"):
+        data_synth.non_manifold(V, F[:, :2])
+
+
 def test_identity_variation():
     a = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
     b = data_synth.make_template("hand", faces=SMALL_FACES["hand"], identity={"scale": 1.1})

@@ -304,6 +304,31 @@ def test_static_shading_follows_light(sphere):
     assert np.allclose(c[:, 0], np.abs(n[:, 2]))
 
 
+def test_static_point_cloud_draws_where_the_points_project(sphere):
+    from pandas_nb.viz.static import draw_points
+
+    V, F = sphere(4)
+    img = _png_pixels(render_row([(V, None, "blue"), (V[V[:, 0] > 0.5], None)], titles=["cloud", "cap"],
+                                 size=(2, 2), dpi=50, point_size=30.0))
+    assert img.shape == (100, 200, 3)
+    left, right = img[:, :100], img[:, 100:]
+    blue = (left[..., 2] > 0.3) & (left[..., 0] < 0.2) & (left[..., 1] < 0.2)
+    assert 0.3 < blue.mean() < 0.8 and not blue[0, 0]        # the dense cloud covers the sphere's disc
+    drawn = np.any(np.abs(right - 1.0) > 0.02, axis=2)
+    assert 0.02 < drawn.mean() < blue.mean()                 # the cap is a smaller, single patch
+    near, far = (np.array([[0.0, 0.0, z]]) for z in (1.0, -1.0))
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot(1, 1, 1)
+    coll = draw_points(ax, np.vstack([far, near]), "white", elev=0, azim=0, depth_shading=0.5)
+    shaded = coll.get_facecolors()[:, :3]
+    assert np.allclose(shaded[0], 0.5) and np.allclose(shaded[1], 1.0)      # far first, darkened
+    with pytest.raises(ValueError, match=r"\(n, 3\)"):
+        draw_points(ax, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="depth_shading"):
+        draw_points(ax, V, depth_shading=1.0)
+
+
 def test_plot_curves_draws_both_panels_and_checks_input():
     import io
 

@@ -48,18 +48,22 @@ def shade(V, F, rgb, on, elev=15.0, azim=30.0, light=(-0.4, 0.6, 0.7), ambient=0
 
 
 def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0,
-         wireframe=False, wire_color="#222222", title=None, light=(-0.4, 0.6, 0.7)):
+         wireframe=False, wire_color="#222222", title=None, light=(-0.4, 0.6, 0.7), point_size=4.0):
     """Draw a flat-shaded mesh into a matplotlib ``Axes`` (equal aspect, no axis box).
 
     Args:
         ax: matplotlib Axes (2-D).
-        V: (n, 3) vertices; F: (m, 3) integer faces.
+        V: (n, 3) vertices; F: (m, 3) integer faces, or ``None`` for a point cloud (drawn by
+            :func:`draw_points`, ``point_size``; ``wireframe`` and ``light`` do not apply).
         c: colours as for :func:`pandas_nb.viz.plot`.
         elev, azim: view direction in degrees (as the widgets).
         wireframe: draw the edges on top.
     """
     from matplotlib.collections import PolyCollection
 
+    if F is None:
+        return draw_points(ax, V, c, cmap=cmap, vmin=vmin, vmax=vmax, elev=elev, azim=azim, title=title,
+                           size=point_size)
     V, F = as_mesh_arrays(V, F, "draw")
     cols = resolve_colors(c, len(V), len(F), cmap, vmin, vmax, on)
     right, up, d = _frame(elev, azim)
@@ -74,6 +78,47 @@ def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, ele
     ax.add_collection(coll)
     lo, hi = xy.min(0), xy.max(0)
     pad = 0.04 * max(hi - lo)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    if title:
+        ax.set_title(title, fontsize=10)
+    return coll
+
+
+def draw_points(ax, P, c=None, *, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0, title=None,
+                size=4.0, depth_shading=0.45):
+    """Draw a point cloud into a matplotlib ``Axes``, in the view of :func:`draw`.
+
+    Points are projected orthographically along the view direction and drawn far to near; a
+    point's colour is darkened with its distance from the viewer, ``rgb * (1 - depth_shading * s)``
+    with ``s`` in [0, 1] from the nearest to the farthest point, so that the shape reads without
+    normals.
+
+    Args:
+        ax: matplotlib Axes (2-D).
+        P: (n, 3) points.
+        c: ``None``, one colour, (n,) scalars through ``cmap`` or (n, 3) RGB (per point).
+        size: marker area in points^2 (matplotlib's ``s``).
+        depth_shading: how much the farthest point is darkened, in [0, 1).
+    """
+    P = np.asarray(P, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or not np.isfinite(P).all():
+        raise ValueError(f"draw_points: P must be a non-empty finite (n, 3) array, got shape {P.shape}")
+    if not 0 <= depth_shading < 1:
+        raise ValueError(f"draw_points: depth_shading must be in [0, 1), got {depth_shading}")
+    rgb = resolve_colors(c, len(P), 0, cmap, vmin, vmax, on="vertices").rgb.astype(np.float64)
+    right, up, d = _frame(elev, azim)
+    xy = np.stack([P @ right, P @ up], axis=1)
+    depth = P @ d                                # larger = nearer the viewer
+    order = np.argsort(depth, kind="stable")
+    span = np.ptp(depth)
+    far = (depth.max() - depth) / span if span > 0 else np.zeros(len(P))
+    shaded = np.clip(rgb * (1.0 - depth_shading * far)[:, None], 0.0, 1.0)
+    coll = ax.scatter(xy[order, 0], xy[order, 1], s=size, c=shaded[order], linewidths=0)
+    lo, hi = xy.min(0), xy.max(0)
+    pad = 0.04 * float(max(hi - lo)) or 1.0     # one point, or points on the view axis
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
@@ -131,7 +176,8 @@ def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, backg
     """PNG bytes of meshes side by side (e.g. source | interpolated | target).
 
     Args:
-        meshes: list of (V, F) or (V, F, c).
+        meshes: list of (V, F) or (V, F, c); ``F = None`` draws ``V`` as a point cloud
+            (:func:`draw_points`).
         titles: optional list of strings.
         ons: optional list of ``on`` values (``"vertices"``/``"faces"``/None), one per mesh.
         size: (width, height) in inches per panel.
