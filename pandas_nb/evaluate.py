@@ -75,7 +75,7 @@ import numpy as np
 from . import metrics as M
 
 __all__ = [
-    "EXPERIMENTS", "LEARNED", "BASELINE_METHODS", "REFERENCES", "COMPANIONS", "METRICS", "EvalSettings",
+    "EXPERIMENTS", "LEARNED", "BASELINE_METHODS", "REFERENCES", "COMPANIONS", "METRICS", "EvalSettings", "SHORT_SETTINGS",
     "Evaluation", "companion_checkpoints", "motion_segments", "remeshes", "evaluate", "add_parser", "run_cli",
 ]
 
@@ -133,6 +133,23 @@ class EvalSettings:
     n_samples: int = 10000
     sample_seed: int = 0
     max_items: int = 0
+
+    @classmethod
+    def for_environment(cls, environ=None) -> "EvalSettings":
+        """The settings of this run: the defaults, or :data:`SHORT_SETTINGS` when the short-run
+        switch ``PANDAS_NB_FAST`` is set to anything but ``""`` or ``"0"`` in ``environ``
+        (default ``os.environ``); what ``python -m pandas_nb evaluate`` and the course use.
+
+        >>> EvalSettings.for_environment({}).max_items, EvalSettings.for_environment({"PANDAS_NB_FAST": "1"}).max_items
+        (0, 2)
+        """
+        env = os.environ if environ is None else environ
+        return cls(**SHORT_SETTINGS) if env.get("PANDAS_NB_FAST", "") not in ("", "0") else cls()
+
+
+#: the short-run evaluation of ``PANDAS_NB_FAST=1`` (tests, CI): every experiment on at most two
+#: items, fewer surface samples and ARAP iterations
+SHORT_SETTINGS = {"max_items": 2, "n_samples": 2000, "arap_iters": 10, "arap_steps": 4}
 
 
 @dataclass
@@ -674,9 +691,7 @@ def run_cli(args: argparse.Namespace) -> int:
             raise ValueError(f"--with takes METHOD=CKPT with METHOD one of {list(LEARNED)}, got {spec!r}")
         models[method] = resolve_checkpoint(ck)
         missing.pop(method, None)
-    s = EvalSettings()
-    if os.environ.get("PANDAS_NB_FAST", "") not in ("", "0"):
-        s = EvalSettings(max_items=2, n_samples=2000, arap_iters=10, arap_steps=4)
+    s = EvalSettings.for_environment()
     if args.samples is not None:
         s.n_samples = int(args.samples)
     if args.arap_iters is not None:
