@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import checks, lesson01, lesson02, lesson03, lesson04
+from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +101,30 @@ def test_lesson04(hand):
     assert pc2["rms difference"] < 0.3 * pc2["spread"]
     off = lesson04.without_diffusion(n_poses=2)
     assert off["g"] > 1e-3 and off["f"] > 1e-3
+
+
+def test_lesson08(hand):
+    from scipy.spatial.transform import Rotation
+
+    from pandas_nb.checkpoint import load_checkpoint
+
+    V, F = hand.V, hand.F
+    params = data_synth.sample_poses(hand, 2, np.random.default_rng(0))[1]
+    X = hand.pose(params)
+    cd = lesson08.chamfer_by_hand(X, F, V, F)
+    assert graded(checks.chamfer_by_hand, cd, X, F, V, F)
+    assert not graded(checks.chamfer_by_hand, 0.5 * cd, X, F, V, F)
+    assert not graded(checks.chamfer_by_hand, 2 * cd, X, F, V, F)
+    R = Rotation.from_rotvec([0.3, -0.2, 0.25]).as_matrix()
+    Q = X @ R.T + [0.1, -0.05, 0.2]
+    R_fit = lesson08.procrustes_rotation(X, Q)
+    assert graded(checks.procrustes_rotation, R_fit, R)
+    assert not graded(checks.procrustes_rotation, R_fit.T, R)
+    assert not graded(checks.procrustes_rotation, -R_fit, R)
+    model = load_checkpoint("hand").eval()
+    scan = data_synth.scan(hand, params, 0, max_angle=0.0, max_shift=0.0)
+    dense = lesson08.cloud_density(model, V, F, X, scan.V, fractions=(1, 16))
+    n_all, n_few = sorted(dense, reverse=True)
+    assert n_few == len(scan.V) // 16 and dense[n_few] > dense[n_all]
+    noisy = lesson08.noise_and_holes(model, hand, params, V, F, X, noises=(0.0, 0.01), holes=(0,))
+    assert noisy[("noise", 0.01)] > noisy[("noise", 0.0)]

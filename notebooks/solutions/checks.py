@@ -193,3 +193,37 @@ def diffused_channel(my_diffused, model, ctx, c):
     if err < 1e-4:                       # the model computes in float32
         return True, f"relative error {err:.1e} (float32 round-off)"
     return False, f"relative error {err:.2e}; use t = max(learned time, 1e-8) and the mass-weighted projection"
+
+
+# ------------------------------------------------------------------ 08 scans and remeshed targets
+
+
+@exercise(1, "put the symmetric Chamfer distance between Y and X in my_cd")
+def chamfer_by_hand(my_cd, Va, Fa, Vb, Fb):
+    from pandas_nb.metrics import chamfer
+
+    ref = chamfer(Va, Fa, Vb, Fb, n_samples=20000, seed=0)
+    got = float(my_cd)
+    rel = abs(got - ref) / ref
+    if rel < 0.03:                       # other samples give another Monte Carlo estimate, within about 1%
+        return True, f"{got:.6f} against chamfer(...) = {ref:.6f} (relative difference {rel:.1e})"
+    if abs(2 * got - ref) / ref < 0.03:
+        return False, f"{got:.6f} is half of it: the mean of the two directions, not their sum divided by 4"
+    if abs(0.5 * got - ref) / ref < 0.03:
+        return False, f"{got:.6f} is twice it: average the two directions instead of adding them"
+    return False, f"{got:.6f} against {ref:.6f}: mean distance of a's samples to b, of b's samples to a, then their mean"
+
+
+@exercise(2, "put the (3, 3) rotation recovered from P and Q in my_R")
+def procrustes_rotation(my_R, R_true):
+    R = np.asarray(my_R, dtype=np.float64)
+    if R.shape != (3, 3):
+        return False, f"shape {R.shape}, expected (3, 3)"
+    err = np.abs(R - R_true).max()
+    if err < 1e-8:
+        return True, f"max |my_R - R| = {err:.1e}: the rotation of the scan's rigid map"
+    if np.abs(R - np.asarray(R_true).T).max() < 1e-8:
+        return False, "you have R^T: the cross-covariance is sum (q - q_mean)(p - p_mean)^T, Q on the left"
+    if np.linalg.det(R) < 0:
+        return False, f"det = {np.linalg.det(R):.3f}: a reflection; put det(U V^T) in the last diagonal entry"
+    return False, f"max |my_R - R| = {err:.2e}; centre both point sets before the SVD"
