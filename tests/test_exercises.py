@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08
+from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08, lesson10
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +128,29 @@ def test_lesson08(hand):
     assert n_few == len(scan.V) // 16 and dense[n_few] > dense[n_all]
     noisy = lesson08.noise_and_holes(model, hand, params, V, F, X, noises=(0.0, 0.01), holes=(0,))
     assert noisy[("noise", 0.01)] > noisy[("noise", 0.0)]
+
+
+def test_lesson10():
+    from pandas_nb.checkpoint import load_checkpoint
+    from pandas_nb.data import load_ict_face
+    from pandas_nb.interpolate import Interpolator
+    from pandas_nb.masks import vertex_to_face_mask
+
+    face = load_ict_face()
+    S, F, names = face.neutral, face.faces, list(face.names)
+    dL, dR = (face.deltas[names.index(f"mouthSmile_{s}")] for s in "LR")
+    wL = lesson10.side_mask(dL, dR)
+    assert graded(checks.side_mask, wL, dL, dR)
+    assert not graded(checks.side_mask, (1 - wL) * (wL > 0), dL, dR)
+    assert not graded(checks.side_mask, (wL > 0.5).astype(float), dL, dR)
+    model = load_checkpoint("ict_face").eval()
+    ctx = model.prepare(S, F)
+    mask = vertex_to_face_mask(F, wL)
+    X = Interpolator(model, ctx, (S + dL + dR, F)).frame(1.0, mask=mask)
+    out = lesson10.outside_displacement(X, S, F, mask)
+    assert graded(checks.outside_displacement, out, X, S, F, mask)
+    assert not graded(checks.outside_displacement, 2 * out, X, S, F, mask)
+    cut = lesson10.midline_cut(model, ctx, S, F, dL, dR)
+    assert cut["vertex blend, side mask"] < 1e-4 < cut["vertex blend, cut"]   # exact only with the blendshapes' mask
+    ratios = lesson10.error_over_motion(model, ctx, face)
+    assert ratios["browInnerUp"] > ratios["mouthSmile"]                       # the brows are learned worse

@@ -227,3 +227,38 @@ def procrustes_rotation(my_R, R_true):
     if np.linalg.det(R) < 0:
         return False, f"det = {np.linalg.det(R):.3f}: a reflection; put det(U V^T) in the last diagonal entry"
     return False, f"max |my_R - R| = {err:.2e}; centre both point sets before the SVD"
+
+
+# ------------------------------------------------------------------ 10 real faces
+
+
+@exercise(1, "put the (n,) left mask of the smile in my_wL")
+def side_mask(my_wL, dL, dR):
+    from data_synth.ict import side_masks
+
+    ref = side_masks(dL, dR, tol=1e-3)[0]
+    got = np.asarray(my_wL, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape} (one weight per vertex)"
+    err = np.abs(got - ref).max()
+    if err < 1e-9:
+        return True, f"max difference {err:.1e}; {np.mean(ref > 0):.0%} of the vertices are in the smile's region"
+    if np.abs(got - (1 - ref) * (ref > 0)).max() < 1e-9:
+        return False, "that is the right mask: a = |delta_L| goes in the numerator"
+    return False, f"max difference {err:.2e}; a / (a + b) inside the region a + b > 1e-3 max(a + b), 0 outside"
+
+
+@exercise(2, "put the mean outside displacement over the diagonal in my_outside")
+def outside_displacement(my_outside, X, S, F, mask):
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.poisson import untouched_vertices
+
+    out = untouched_vertices(F, np.asarray(mask) > 0, len(S))
+    ref = float((np.linalg.norm(X - S, axis=1) / bounding_box_diagonal(S))[out].mean())
+    got = float(my_outside)
+    if abs(got - ref) < 1e-9 + 1e-6 * ref:
+        return True, f"{got:.4%} of the diagonal, over {out.sum()} vertices"
+    every = float((np.linalg.norm(X - S, axis=1) / bounding_box_diagonal(S)).mean())
+    if abs(got - every) < 1e-6 * every:
+        return False, "that is the mean over all vertices; keep those that no face with mask > 0 touches"
+    return False, f"{got:.4%} is not it; divide by the diagonal of S's bounding box"
