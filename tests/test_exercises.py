@@ -9,7 +9,7 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08, lesson10
+from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08, lesson09, lesson10
 
 
 @pytest.fixture(scope="module")
@@ -154,3 +154,21 @@ def test_lesson10():
     assert cut["vertex blend, side mask"] < 1e-4 < cut["vertex blend, cut"]   # exact only with the blendshapes' mask
     ratios = lesson10.error_over_motion(model, ctx, face)
     assert ratios["browInnerUp"] > ratios["mouthSmile"]                       # the brows are learned worse
+
+
+def test_lesson09(hand):
+    from pandas_nb.checkpoint import load_checkpoint
+
+    _, truth = data_synth.sequence(hand, "pinch", 3)
+    X = truth[1] * 1.02 + [0.3, -0.1, 0.05]
+    rms = lesson09.centred_rms(X, truth[1])
+    assert graded(checks.centred_rms, rms, X, truth[1])
+    assert not graded(checks.centred_rms, lesson09.centred_rms(X + [0.3, 0.0, 0.0], truth[1]) + 0.01, X, truth[1])
+    half = lesson09.half_rotation()
+    assert graded(checks.half_rotation, half["jacobian"])
+    assert not graded(checks.half_rotation, half["linear"]) and half["linear"] > 0.05
+    model = load_checkpoint("hand").eval()
+    fist = lesson09.fist_paths(model, frames=5)
+    assert fist["jacobian_interp"][-1] < 1e-3 and max(fist["jacobian_interp"][1:-1]) > 10 * fist["jacobian_interp"][-1]
+    table = lesson09.ranking_by_seed(model, seeds=(2,))[2]
+    assert table[("interpolation", "jacobian_interp")] < table[("interpolation", "linear")]

@@ -262,3 +262,29 @@ def outside_displacement(my_outside, X, S, F, mask):
     if abs(got - every) < 1e-6 * every:
         return False, "that is the mean over all vertices; keep those that no face with mask > 0 touches"
     return False, f"{got:.4%} is not it; divide by the diagonal of S's bounding box"
+
+
+# ------------------------------------------------------------------ 09 evaluation
+
+
+@exercise(1, "put RMS / diag with matched centroids in my_rms")
+def centred_rms(my_rms, X, T):
+    from pandas_nb.metrics import rms_over_diag
+
+    ref = rms_over_diag(X - X.mean(0) + T.mean(0), T)
+    got = float(my_rms)
+    if abs(got - ref) < 1e-9 + 1e-7 * ref:
+        return True, f"{got:.4%} of the diagonal"
+    if abs(got - rms_over_diag(X, T)) < 1e-9:
+        return False, f"{got:.4%} is the error as solved: subtract each shape's vertex mean first"
+    return False, f"{got:.4%} against the expected value: sqrt of the mean over vertices of the squared distance, over diag(T)"
+
+
+@exercise(2, "put the largest distance between the t = 0.5 interpolation and the 60-degree rotation in my_gap")
+def half_rotation(my_gap):
+    got = float(my_gap)
+    if 0 <= got < 1e-6:
+        return True, f"{got:.1e}: R^(1/2) is the 60-degree rotation, and every face is rigid"
+    if got > 0.05:
+        return False, f"{got:.3f}: far off; compare with the sphere rotated by 60 degrees, centroids removed"
+    return False, f"{got:.2e}: close but not round-off; check the angle (120 degrees at t = 1)"
