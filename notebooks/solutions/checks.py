@@ -193,3 +193,98 @@ def diffused_channel(my_diffused, model, ctx, c):
     if err < 1e-4:                       # the model computes in float32
         return True, f"relative error {err:.1e} (float32 round-off)"
     return False, f"relative error {err:.2e}; use t = max(learned time, 1e-8) and the mass-weighted projection"
+
+
+# ------------------------------------------------------------------ 08 scans and remeshed targets
+
+
+@exercise(1, "put the symmetric Chamfer distance between Y and X in my_cd")
+def chamfer_by_hand(my_cd, Va, Fa, Vb, Fb):
+    from pandas_nb.metrics import chamfer
+
+    ref = chamfer(Va, Fa, Vb, Fb, n_samples=20000, seed=0)
+    got = float(my_cd)
+    rel = abs(got - ref) / ref
+    if rel < 0.03:                       # other samples give another Monte Carlo estimate, within about 1%
+        return True, f"{got:.6f} against chamfer(...) = {ref:.6f} (relative difference {rel:.1e})"
+    if abs(2 * got - ref) / ref < 0.03:
+        return False, f"{got:.6f} is half of it: the mean of the two directions, not their sum divided by 4"
+    if abs(0.5 * got - ref) / ref < 0.03:
+        return False, f"{got:.6f} is twice it: average the two directions instead of adding them"
+    return False, f"{got:.6f} against {ref:.6f}: mean distance of a's samples to b, of b's samples to a, then their mean"
+
+
+@exercise(2, "put the (3, 3) rotation recovered from P and Q in my_R")
+def procrustes_rotation(my_R, R_true):
+    R = np.asarray(my_R, dtype=np.float64)
+    if R.shape != (3, 3):
+        return False, f"shape {R.shape}, expected (3, 3)"
+    err = np.abs(R - R_true).max()
+    if err < 1e-8:
+        return True, f"max |my_R - R| = {err:.1e}: the rotation of the scan's rigid map"
+    if np.abs(R - np.asarray(R_true).T).max() < 1e-8:
+        return False, "you have R^T: the cross-covariance is sum (q - q_mean)(p - p_mean)^T, Q on the left"
+    if np.linalg.det(R) < 0:
+        return False, f"det = {np.linalg.det(R):.3f}: a reflection; put det(U V^T) in the last diagonal entry"
+    return False, f"max |my_R - R| = {err:.2e}; centre both point sets before the SVD"
+
+
+# ------------------------------------------------------------------ 10 real faces
+
+
+@exercise(1, "put the (n,) left mask of the smile in my_wL")
+def side_mask(my_wL, dL, dR):
+    from data_synth.ict import side_masks
+
+    ref = side_masks(dL, dR, tol=1e-3)[0]
+    got = np.asarray(my_wL, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape} (one weight per vertex)"
+    err = np.abs(got - ref).max()
+    if err < 1e-9:
+        return True, f"max difference {err:.1e}; {np.mean(ref > 0):.0%} of the vertices are in the smile's region"
+    if np.abs(got - (1 - ref) * (ref > 0)).max() < 1e-9:
+        return False, "that is the right mask: a = |delta_L| goes in the numerator"
+    return False, f"max difference {err:.2e}; a / (a + b) inside the region a + b > 1e-3 max(a + b), 0 outside"
+
+
+@exercise(2, "put the mean outside displacement over the diagonal in my_outside")
+def outside_displacement(my_outside, X, S, F, mask):
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.poisson import untouched_vertices
+
+    out = untouched_vertices(F, np.asarray(mask) > 0, len(S))
+    ref = float((np.linalg.norm(X - S, axis=1) / bounding_box_diagonal(S))[out].mean())
+    got = float(my_outside)
+    if abs(got - ref) < 1e-9 + 1e-6 * ref:
+        return True, f"{got:.4%} of the diagonal, over {out.sum()} vertices"
+    every = float((np.linalg.norm(X - S, axis=1) / bounding_box_diagonal(S)).mean())
+    if abs(got - every) < 1e-6 * every:
+        return False, "that is the mean over all vertices; keep those that no face with mask > 0 touches"
+    return False, f"{got:.4%} is not it; divide by the diagonal of S's bounding box"
+
+
+# ------------------------------------------------------------------ 09 evaluation
+
+
+@exercise(1, "put RMS / diag with matched centroids in my_rms")
+def centred_rms(my_rms, X, T):
+    from pandas_nb.metrics import rms_over_diag
+
+    ref = rms_over_diag(X - X.mean(0) + T.mean(0), T)
+    got = float(my_rms)
+    if abs(got - ref) < 1e-9 + 1e-7 * ref:
+        return True, f"{got:.4%} of the diagonal"
+    if abs(got - rms_over_diag(X, T)) < 1e-9:
+        return False, f"{got:.4%} is the error as solved: subtract each shape's vertex mean first"
+    return False, f"{got:.4%} against the expected value: sqrt of the mean over vertices of the squared distance, over diag(T)"
+
+
+@exercise(2, "put the largest distance between the t = 0.5 interpolation and the 60-degree rotation in my_gap")
+def half_rotation(my_gap):
+    got = float(my_gap)
+    if 0 <= got < 1e-6:
+        return True, f"{got:.1e}: R^(1/2) is the 60-degree rotation, and every face is rigid"
+    if got > 0.05:
+        return False, f"{got:.3f}: far off; compare with the sphere rotated by 60 degrees, centroids removed"
+    return False, f"{got:.2e}: close but not round-off; check the angle (120 degrees at t = 1)"
