@@ -131,26 +131,6 @@ def remesh(run, ds, n_poses, base):
     return out
 
 
-def _non_manifold(V, F, seed=0):
-    """The scan with 2% of its faces duplicated flipped, fins on 1% (edges in 3 faces) and the faces
-    beyond the median x on their own copies of the shared vertices (two components along a seam)."""
-    rng = np.random.default_rng(seed)
-    V, F = np.array(V, dtype=np.float64), np.array(F, dtype=np.int64)
-    far = V[F].mean(1)[:, 0] > np.median(V[:, 0])
-    shared = np.intersect1d(F[far], F[~far])
-    remap = np.arange(len(V))
-    remap[shared] = len(V) + np.arange(len(shared))
-    F[far] = remap[F[far]]
-    V = np.vstack([V, V[shared]])
-    dup = rng.choice(len(F), len(F) // 50, replace=False)
-    fin = rng.choice(len(F), len(F) // 100, replace=False)
-    a, b = F[fin, 0], F[fin, 1]
-    n = np.cross(V[F[fin, 1]] - V[a], V[F[fin, 2]] - V[a])
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    tips = 0.5 * (V[a] + V[b]) + 0.5 * np.linalg.norm(V[b] - V[a], axis=1, keepdims=True) * n
-    return np.vstack([V, tips]), np.vstack([F, F[dup][:, ::-1], np.stack([a, b, len(V) + np.arange(len(fin))], 1)])
-
-
 def scans(run, ds):
     src = (ds.source, ds.F)
     rows = {k: [] for k in ("registered", "scan_in_dataset_frame", "scan_misaligned_aligned", "scan_misaligned_as_is",
@@ -167,7 +147,7 @@ def scans(run, ds):
         rows["scan_misaligned_aligned"].append(rms_over_diag(X, truth, align="centroid"))
         angles.append(float(np.degrees(np.arccos(np.clip((np.trace(fit.rotation @ sc.rotation) - 1) / 2, -1, 1)))))
         rows["scan_misaligned_as_is"] += run.errors(src, [(sc.V, sc.F)], [truth])
-        for kind, target in (("non_manifold", _non_manifold(sc.aligned(), sc.F)), ("point_cloud", (sc.aligned(), None))):
+        for kind, target in (("non_manifold", data_synth.non_manifold(sc.aligned(), sc.F)), ("point_cloud", (sc.aligned(), None))):
             Y, _ = run.reconstruct(src, target)
             rows[kind].append(rms_over_diag(Y, truth, align="centroid"))
             raw[kind]["chamfer"].append(chamfer(Y, ds.F, clean, ds.F) / diag)

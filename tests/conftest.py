@@ -216,31 +216,3 @@ def bent_identities(n_per: int = 8, identities: int = 2, held_out: int = 1, seed
     save_dataset(out, np.stack(V), F, splits, source_index=0, family="finger", params=angles, meta_extra=meta,
                  extra_arrays=extra)
     return load_dataset(out)
-
-
-def non_manifold(V: np.ndarray, F: np.ndarray, seed: int = 0, flipped: float = 0.02, fins: float = 0.01,
-                 seam: bool = True):
-    """A copy of the surface ``(V, F)`` that fails :func:`pandas_nb.mesh.validate_mesh` in the ways raw
-    scans do, with (almost) the same geometry: a share ``flipped`` of the faces duplicated with the
-    opposite orientation (edges in 4 faces), thin fins standing on a share ``fins`` of the faces (a new
-    vertex half an edge length above an edge: edges in 3 faces), and the faces beyond the median x
-    given their own copies of the vertices they share with the others (with ``seam``: two components
-    that touch along a seam, as patches of a scan exported separately)."""
-    rng = np.random.default_rng(seed)
-    V = np.asarray(V, dtype=np.float64).copy()
-    F = np.asarray(F, dtype=np.int64).copy()
-    if seam:
-        far = V[F].mean(1)[:, 0] > np.median(V[:, 0])
-        shared = np.intersect1d(F[far], F[~far])
-        remap = np.arange(len(V))
-        remap[shared] = len(V) + np.arange(len(shared))
-        F[far] = remap[F[far]]
-        V = np.vstack([V, V[shared]])
-    dup = rng.choice(len(F), max(1, int(flipped * len(F))), replace=False)
-    fin = rng.choice(len(F), max(1, int(fins * len(F))), replace=False)
-    a, b = F[fin, 0], F[fin, 1]
-    n = np.cross(V[F[fin, 1]] - V[F[fin, 0]], V[F[fin, 2]] - V[F[fin, 0]])
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    tips = 0.5 * (V[a] + V[b]) + 0.5 * np.linalg.norm(V[b] - V[a], axis=1, keepdims=True) * n
-    new = len(V) + np.arange(len(fin))
-    return np.vstack([V, tips]), np.vstack([F, F[dup][:, ::-1], np.stack([a, b, new], 1)])

@@ -137,7 +137,7 @@ def test_load_target_reads_point_clouds_and_non_manifold_meshes(tmp_path):
 
     from pandas_nb.mesh import load_target
 
-    from conftest import non_manifold
+    from data_synth import non_manifold
 
     V, F = icosphere(2)
     trimesh.PointCloud(V).export(tmp_path / "cloud.ply")

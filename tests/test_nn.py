@@ -275,7 +275,7 @@ def test_prepare_target_raw_paths_give_the_mesh_code():
     compared with the code change between two poses; a raw context cannot be a source."""
     from pandas_nb.mesh import validate_mesh
 
-    from conftest import non_manifold
+    from data_synth import non_manifold
 
     torch.manual_seed(0)
     model = PaNDaS(PaNDaSConfig.preset("cpu-fast", spectral_descriptor="bands", n_spectral=32)).double()
@@ -292,7 +292,7 @@ def test_prepare_target_raw_paths_give_the_mesh_code():
         raw = {"robust mesh": model.prepare_target(A, F, robust=True), "non-manifold": model.prepare_target(Vn, Fn),
                "point cloud": model.prepare_target(A, None)}
         # the seam is welded: the non-manifold copy keeps the surface's vertices plus one tip per fin
-        n_fins = max(1, int(0.01 * len(F)))
+        n_fins = max(1, int(round(0.01 * len(F))))
         assert [ctx.n_vertices for ctx in raw.values()] == [len(V), len(V) + n_fins, len(V)]
         for name, ctx in raw.items():
             assert ctx.raw

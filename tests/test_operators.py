@@ -323,12 +323,12 @@ def test_neighbor_gradient_is_exact_for_linear_functions_on_a_plane():
 
 
 def test_robust_operators_of_a_non_manifold_mesh_keep_the_spectrum():
-    from conftest import non_manifold
+    from data_synth import non_manifold
 
     from pandas_nb.mesh import validate_mesh
 
     V, F = ellipsoid(3)
-    Vn, Fn = non_manifold(V, F, seam=False)
+    Vn, Fn = non_manifold(V, F, split=False)
     with pytest.raises(ValueError, match="non-manifold edges"):
         validate_mesh(Vn, Fn)
     ref = compute_eigenbasis(V, F, 10).evals

@@ -76,16 +76,22 @@ def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, ele
     coll = PolyCollection(polys, facecolors=face_rgb, edgecolors=edge,
                           linewidths=0.25 if wireframe else 0.3, antialiaseds=False)
     ax.add_collection(coll)
+    _frame_axes(ax, xy, title)
+    return coll
+
+
+
+def _frame_axes(ax, xy, title) -> None:
+    """Fit the limits of ``ax`` to the projected points ``xy`` (with a 4% margin), equal aspect, no
+    axes, and the title."""
     lo, hi = xy.min(0), xy.max(0)
-    pad = 0.04 * max(hi - lo)
+    pad = 0.04 * float(max(hi - lo)) or 1.0     # one point, or points on the view axis
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
     ax.set_axis_off()
     if title:
         ax.set_title(title, fontsize=10)
-    return coll
-
 
 def draw_points(ax, P, c=None, *, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0, title=None,
                 size=4.0, depth_shading=0.45):
@@ -117,14 +123,7 @@ def draw_points(ax, P, c=None, *, cmap="viridis", vmin=None, vmax=None, elev=15.
     far = (depth.max() - depth) / span if span > 0 else np.zeros(len(P))
     shaded = np.clip(rgb * (1.0 - depth_shading * far)[:, None], 0.0, 1.0)
     coll = ax.scatter(xy[order, 0], xy[order, 1], s=size, c=shaded[order], linewidths=0)
-    lo, hi = xy.min(0), xy.max(0)
-    pad = 0.04 * float(max(hi - lo)) or 1.0     # one point, or points on the view axis
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
-    if title:
-        ax.set_title(title, fontsize=10)
+    _frame_axes(ax, xy, title)
     return coll
 
 
