@@ -9,7 +9,8 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import appendix_a1, checks, lesson00, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07
+from solutions import (appendix_a1, checks, lesson00, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07,
+                       lesson08, lesson09, lesson10)
 
 
 @pytest.fixture(scope="module")
@@ -256,3 +257,73 @@ def test_appendix_a1(hand, shipped, fist):
     stale = appendix_a1.unfollowed_player(editor, JacobianInterpolation(V, fist, F))
     assert stale["stale"] > 1e-3 and stale["after_refresh"] < 1e-12
 
+
+def test_lesson08(hand):
+    from scipy.spatial.transform import Rotation
+
+    from pandas_nb.checkpoint import load_checkpoint
+
+    V, F = hand.V, hand.F
+    params = data_synth.sample_poses(hand, 2, np.random.default_rng(0))[1]
+    X = hand.pose(params)
+    cd = lesson08.chamfer_by_hand(X, F, V, F)
+    assert graded(checks.chamfer_by_hand, cd, X, F, V, F)
+    assert not graded(checks.chamfer_by_hand, 0.5 * cd, X, F, V, F)
+    assert not graded(checks.chamfer_by_hand, 2 * cd, X, F, V, F)
+    R = Rotation.from_rotvec([0.3, -0.2, 0.25]).as_matrix()
+    Q = X @ R.T + [0.1, -0.05, 0.2]
+    R_fit = lesson08.procrustes_rotation(X, Q)
+    assert graded(checks.procrustes_rotation, R_fit, R)
+    assert not graded(checks.procrustes_rotation, R_fit.T, R)
+    assert not graded(checks.procrustes_rotation, -R_fit, R)
+    model = load_checkpoint("hand").eval()
+    scan = data_synth.scan(hand, params, 0, max_angle=0.0, max_shift=0.0)
+    dense = lesson08.cloud_density(model, V, F, X, scan.V, fractions=(1, 16))
+    n_all, n_few = sorted(dense, reverse=True)
+    assert n_few == len(scan.V) // 16 and dense[n_few] > dense[n_all]
+    noisy = lesson08.noise_and_holes(model, hand, params, V, F, X, noises=(0.0, 0.01), holes=(0,))
+    assert noisy[("noise", 0.01)] > noisy[("noise", 0.0)]
+
+
+def test_lesson10():
+    from pandas_nb.checkpoint import load_checkpoint
+    from pandas_nb.data import load_ict_face
+    from pandas_nb.interpolate import Interpolator
+    from pandas_nb.masks import vertex_to_face_mask
+
+    face = load_ict_face()
+    S, F, names = face.neutral, face.faces, list(face.names)
+    dL, dR = (face.deltas[names.index(f"mouthSmile_{s}")] for s in "LR")
+    wL = lesson10.side_mask(dL, dR)
+    assert graded(checks.side_mask, wL, dL, dR)
+    assert not graded(checks.side_mask, (1 - wL) * (wL > 0), dL, dR)
+    assert not graded(checks.side_mask, (wL > 0.5).astype(float), dL, dR)
+    model = load_checkpoint("ict_face").eval()
+    ctx = model.prepare(S, F)
+    mask = vertex_to_face_mask(F, wL)
+    X = Interpolator(model, ctx, (S + dL + dR, F)).frame(1.0, mask=mask)
+    out = lesson10.outside_displacement(X, S, F, mask)
+    assert graded(checks.outside_displacement, out, X, S, F, mask)
+    assert not graded(checks.outside_displacement, 2 * out, X, S, F, mask)
+    cut = lesson10.midline_cut(model, ctx, S, F, dL, dR)
+    assert cut["vertex blend, side mask"] < 1e-4 < cut["vertex blend, cut"]   # exact only with the blendshapes' mask
+    ratios = lesson10.error_over_motion(model, ctx, face)
+    assert ratios["browInnerUp"] > ratios["mouthSmile"]                       # the brows are learned worse
+
+
+def test_lesson09(hand):
+    from pandas_nb.checkpoint import load_checkpoint
+
+    _, truth = data_synth.sequence(hand, "pinch", 3)
+    X = truth[1] * 1.02 + [0.3, -0.1, 0.05]
+    rms = lesson09.centred_rms(X, truth[1])
+    assert graded(checks.centred_rms, rms, X, truth[1])
+    assert not graded(checks.centred_rms, lesson09.centred_rms(X + [0.3, 0.0, 0.0], truth[1]) + 0.01, X, truth[1])
+    half = lesson09.half_rotation()
+    assert graded(checks.half_rotation, half["jacobian"])
+    assert not graded(checks.half_rotation, half["linear"]) and half["linear"] > 0.05
+    model = load_checkpoint("hand").eval()
+    fist = lesson09.fist_paths(model, frames=5)
+    assert fist["jacobian_interp"][-1] < 1e-3 and max(fist["jacobian_interp"][1:-1]) > 10 * fist["jacobian_interp"][-1]
+    table = lesson09.ranking_by_seed(model, seeds=(2,))[2]
+    assert table[("interpolation", "jacobian_interp")] < table[("interpolation", "linear")]
