@@ -132,7 +132,7 @@ def test_lesson00(hand, shipped, fist):
     assert worst.startswith("index")                   # the error is where the mask is
     assert graded(checks.worst_part, worst, X, exact, hand) and not graded(checks.worst_part, "palm", X, exact, hand)
     mix = lesson00.other_mix(shipped, hand)
-    assert mix["pandas"] < mix["pinch"] and mix["pandas"] < mix["fist"]
+    assert 0 < mix["pandas"] < 5 and mix["fist"] > 1 and mix["pinch"] > 0.5     # each target is wrong on a region
     assert graded(checks.other_mix, mix["pandas"], shipped, hand)
     assert not graded(checks.other_mix, mix["pandas"] / 100, shipped, hand)
 

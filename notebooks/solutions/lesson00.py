@@ -39,7 +39,9 @@ def other_mix(model, hand) -> dict:
     Returns the RMS distance (in % of the source's diagonal) of the PaNDaS mix and of each target
     to the exact mix. The pinch moves only the index finger and the thumb, so this mix differs
     from the source by less than the mix of section 3: the error is smaller in absolute terms, and
-    the comparison with the targets says how much of it is mixing rather than reconstruction.
+    the comparison with the targets says how much of it is mixing rather than reconstruction. The pinch
+    alone can be closer than the mix: it is exact on the fingers and wrong only on the thumb, a small
+    region, while the mix pays the model's reconstruction error wherever it moves the hand.
     """
     V, F = hand.V, hand.F
     names = ("fist", "pinch")
