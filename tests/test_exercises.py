@@ -9,7 +9,8 @@ from pandas_nb.mesh import face_areas
 from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
-from solutions import checks, lesson01, lesson02, lesson03, lesson04, lesson08, lesson09, lesson10
+from solutions import (appendix_a1, checks, lesson00, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07,
+                       lesson08, lesson09, lesson10)
 
 
 @pytest.fixture(scope="module")
@@ -101,6 +102,160 @@ def test_lesson04(hand):
     assert pc2["rms difference"] < 0.3 * pc2["spread"]
     off = lesson04.without_diffusion(n_poses=2)
     assert off["g"] > 1e-3 and off["f"] > 1e-3
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from pandas_nb.checkpoint import load_checkpoint
+
+    return load_checkpoint("hand")
+
+
+@pytest.fixture(scope="module")
+def fist(hand):
+    return data_synth.sequence(hand, "fist", 2)[1][-1]
+
+
+def test_lesson00(hand, shipped, fist):
+    from pandas_nb import interpolate
+    from pandas_nb.masks import mask_from_parts
+
+    V, F = hand.V, hand.F
+    mask = mask_from_parts(F, hand.labels, hand.part_groups["index"], hand.part_names)
+    local = interpolate.Interpolator(shipped, (V, F), (fist, F), mask=mask)
+    n = lesson00.identity_faces(local)
+    assert n == int((mask == 0).sum())
+    assert graded(checks.identity_faces, n, local) and not graded(checks.identity_faces, len(F) - n, local)
+    X = local.frame(1.0)
+    exact = data_synth.partial_pose(hand, data_synth.sequence_params(hand, "fist", 2)[-1], ["index"])[1]
+    worst = lesson00.worst_part(X, exact, hand)
+    assert worst.startswith("index")                   # the error is where the mask is
+    assert graded(checks.worst_part, worst, X, exact, hand) and not graded(checks.worst_part, "palm", X, exact, hand)
+    mix = lesson00.other_mix(shipped, hand)
+    assert 0 < mix["pandas"] < 5 and mix["fist"] > 1 and mix["pinch"] > 0.5     # each target is wrong on a region
+    assert graded(checks.other_mix, mix["pandas"], shipped, hand)
+    assert not graded(checks.other_mix, mix["pandas"] / 100, shipped, hand)
+
+
+def test_lesson05(hand):
+    import tempfile
+
+    from pandas_nb.dataset import load_dataset
+
+    ds = load_dataset(data_synth.make_dataset("hand", n=24, seed=0, out=tempfile.mkdtemp(), progress=False))
+    b = lesson05.val_baseline(ds)
+    assert 0.01 < b < 0.3
+    assert graded(checks.val_baseline, b, ds) and not graded(checks.val_baseline, 100 * b, ds)
+    T = ds.V[ds.split("test")[0]]
+    term = lesson05.identity_normal_term(ds.source, T, ds.F)
+    J = torch.eye(3, dtype=torch.float64).expand(len(ds.F), 3, 3)
+    from pandas_nb.losses import normal_cosine_loss
+    from pandas_nb.mesh import face_normals
+
+    edges = torch.as_tensor(np.stack([ds.source[ds.F[:, 1]] - ds.source[ds.F[:, 0]],
+                                      ds.source[ds.F[:, 2]] - ds.source[ds.F[:, 0]]], axis=1))
+    ref = float(normal_cosine_loss(J, edges, torch.as_tensor(face_normals(T, ds.F))))
+    assert term == pytest.approx(ref, rel=1e-9) and term > 0.01
+    assert graded(checks.identity_normal_term, term, ds.source, T, ds.F)
+    assert not graded(checks.identity_normal_term, 0.0, ds.source, T, ds.F)
+    lam = lesson05.lambda_raw(1e-4, 1.389)
+    assert lam == pytest.approx(1.929e-4, rel=1e-3)
+    assert graded(checks.lambda_raw, lam, 1e-4, 1.389) and not graded(checks.lambda_raw, 1e-4 / 1.389 ** 2, 1e-4, 1.389)
+
+
+def test_lesson05_louder_normal_term_lowers_the_normal_term():
+    from pandas_nb.config import PaNDaSConfig, TrainConfig
+
+    from conftest import bent_family
+
+    ds = bent_family()
+    out = lesson05.louder_normal_term(ds, PaNDaSConfig.preset("tiny", lambda_n=1e-2),
+                                      TrainConfig(steps=30, batch_size=2, lr=3e-3, val_every=30, seed=0), factor=100.0)
+    assert out["louder"]["normal"] < out["off"]["normal"]
+
+
+def test_lesson06(hand, shipped, fist):
+    import tempfile
+
+    from pandas_nb import interpolate, masks
+    from pandas_nb.dataset import load_dataset
+    from pandas_nb.metrics import interior_edges, dihedral_angle_changes
+
+    V, F = hand.V, hand.F
+    learned = interpolate.Interpolator(shipped, (V, F), (fist, F))
+    soft = masks.geodesic_ball_mask(V, F, 0, 0.2, falloff=0.3)
+    gap = lesson06.clock_gap(learned, soft)
+    assert gap < 1e-4
+    assert graded(checks.clock_gap, gap, learned, soft) and not graded(checks.clock_gap, 0.1, learned, soft)
+    ds = load_dataset(data_synth.make_dataset("hand", n=40, seed=1, out=tempfile.mkdtemp(), progress=False))
+    err = lesson06.error_without_wrist(shipped, ds, hand, 1)
+    assert err["wrist at rest"] < err["as is"]
+    assert graded(checks.error_without_wrist, err["wrist at rest"], shipped, ds, hand)
+    assert not graded(checks.error_without_wrist, err["as is"], shipped, ds, hand)
+    E, edge_faces = interior_edges(F)
+    binary = masks.geodesic_ball_mask(V, F, 0, 0.2, rule="max")
+    change = dihedral_angle_changes(learned.frame(1.0, mask=binary), V, F)
+    band = np.ones(len(E), bool)
+    n = lesson06.crease_faces(change, edge_faces, band)
+    assert n >= 2
+    assert graded(checks.crease_faces, n, change, edge_faces, band) and not graded(checks.crease_faces, n + 5, change, edge_faces, band)
+    d = masks.geodesic_distance(V, F, 0) / np.linalg.norm(np.ptp(V, axis=0))
+    loc = lesson06.locality_by_radius(learned, d, F, len(V), radii=(0.1, 0.3))
+    assert all(0 <= v < 1 for v in loc.values())
+
+
+def test_lesson07(hand, shipped):
+    from pandas_nb import interpolate, masks
+
+    V, F = hand.V, hand.F
+    fingers, thumb, wrist = hand.dof_mask("fingers"), hand.dof_mask("thumb"), hand.dof_mask("palm")
+    regions = np.stack([masks.mask_from_parts(F, hand.labels, hand.part_groups[g], hand.part_names) for g in ("fingers", "thumb")])
+    q_A, q_B = np.where(wrist, 0.0, data_synth.sample_poses(hand, 2, np.random.default_rng(7)))
+    T_A, T_B = hand.pose(q_A), hand.pose(q_B)
+    exact = hand.pose(np.where(fingers, q_A, np.where(thumb, q_B, 0.0)))
+    out = lesson07.normalized_mix(shipped, hand, T_A, T_B, regions, exact)
+    assert out["normalized"] > out["sum"]
+    assert graded(checks.normalized_mix, out["normalized"], shipped, hand, T_A, T_B, regions, exact)
+    assert not graded(checks.normalized_mix, out["sum"], shipped, hand, T_A, T_B, regions, exact)
+    rng = np.random.default_rng(0)
+    poses = data_synth.sample_poses(hand, 40, rng)
+    j = hand.dof_names.index("wrist_flex")
+    predicted = poses + 0.05 * rng.normal(size=poses.shape)
+    r2 = lesson07.probe_r2(predicted, poses, hand)
+    assert r2 == pytest.approx(1 - 0.05 ** 2 / poses[:, j].var(), abs=0.05)
+    assert graded(checks.probe_r2, r2, predicted, poses, hand) and not graded(checks.probe_r2, 1.0, predicted, poses, hand)
+    k = hand.dof_names.index("thumb_cmc_abd")
+    coords = rng.normal(size=(40, 8))
+    coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb
+    assert lesson07.thumb_direction(coords, poses, hand) == 5
+    assert graded(checks.thumb_direction, 5, coords, poses, hand) and not graded(checks.thumb_direction, 6, coords, poses, hand)
+    errs = lesson07.code_space_interpolation(shipped, hand, q_A, q_B, ts=(0.0, 0.5, 1.0))
+    assert max(errs.values()) < 10.0
+
+
+def test_appendix_a1(hand, shipped, fist):
+    from pandas_nb import interpolate
+    from pandas_nb.baselines import JacobianInterpolation
+    from pandas_nb.viz import MaskEditor
+
+    V, F = hand.V, hand.F
+    m = appendix_a1.thumb_mask(hand)
+    assert graded(checks.thumb_mask, m, hand) and not graded(checks.thumb_mask, np.ones(len(V)), hand)
+    fingers = ["thumb", "index", "middle", "ring", "pinky"]
+    mix = interpolate.CodeMix(shipped, (V, F), {"fist": fist}, {f: hand.part_mask(f) for f in fingers})
+    learned = interpolate.Interpolator(shipped, (V, F), (fist, F))
+    gap = appendix_a1.fist_gap(mix, learned, hand)
+    assert 0 < gap["gap"] < 5 and gap["share_outside_fingers"] > 0.1 and gap["unaligned"] > 2 * gap["gap"]
+    assert graded(checks.fist_gap, gap["gap"], mix, learned, hand)
+    assert not graded(checks.fist_gap, gap["gap"] / 100, mix, learned, hand)
+    assert not graded(checks.fist_gap, gap["unaligned"], mix, learned, hand)
+    stats = interpolate.CodeStats.fit(np.random.default_rng(0).normal(size=(20, 6)))
+    code = appendix_a1.code_along(stats)
+    assert graded(checks.code_along, code, stats)
+    assert not graded(checks.code_along, stats.mean + 1.5 * stats.directions[0], stats)
+    editor = MaskEditor(V, F, center=0, radius=0.3)
+    stale = appendix_a1.unfollowed_player(editor, JacobianInterpolation(V, fist, F))
+    assert stale["stale"] > 1e-3 and stale["after_refresh"] < 1e-12
 
 
 def test_lesson08(hand):

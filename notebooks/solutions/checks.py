@@ -195,6 +195,222 @@ def diffused_channel(my_diffused, model, ctx, c):
     return False, f"relative error {err:.2e}; use t = max(learned time, 1e-8) and the mass-weighted projection"
 
 
+# ------------------------------------------------------------------ A1 widgets tour
+
+
+@exercise(1, "put the (m,) per-face mask of the thumb parts in my_thumb_mask")
+def thumb_mask(my_thumb_mask, hand):
+    from pandas_nb.masks import mask_from_parts
+
+    ref = mask_from_parts(hand.F, hand.labels, hand.part_groups["thumb"], hand.part_names)
+    got = np.asarray(my_thumb_mask, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape} (one value per face, not per vertex)"
+    err = np.abs(got - ref).max()
+    if err < 1e-9:
+        return True, f"{int((ref > 0).sum())} faces touched, mean value {ref.mean():.3f}"
+    return False, f"max difference {err:.3f}; the thumb is the parts {hand.part_groups['thumb']}"
+
+
+@exercise(2, "put the RMS gap (% of the diagonal, centroids aligned) in my_fist_gap")
+def fist_gap(my_fist_gap, mix, learned, hand):
+    from .appendix_a1 import fist_gap as solution
+
+    ref = solution(mix, learned, hand)
+    got = float(my_fist_gap)
+    if abs(got - ref["gap"]) < 1e-3 * ref["gap"]:
+        return True, f"{got:.2f}% of the diagonal: the fingers' masks do not cover the palm"
+    if abs(got - ref["unaligned"]) < 1e-3 * ref["unaligned"]:
+        return False, (f"{got:.2f}% includes the translation: the whole-shape decode keeps the mean of all vertices, "
+                       "the mix the mean of the untouched ones; use align='centroid'")
+    if abs(got - ref["gap"] / 100) < 1e-3 * ref["gap"] / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref['gap']:.3f} (align='centroid', diag = the source's diagonal)"
+
+
+@exercise(3, "put the (r,) code at +1.5 sigma along direction 1 in my_code")
+def code_along(my_code, stats):
+    ref = stats.mean + 1.5 * stats.stddevs[0] * stats.directions[0]
+    got = np.asarray(my_code, dtype=np.float64).ravel()
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}, expected {ref.shape}"
+    err = np.abs(got - ref).max() / np.abs(ref).max()
+    if err < 1e-9:
+        return True, f"relative error {err:.1e}: stats.along(0, [1.5])[0] gives the same"
+    if np.abs(got - (stats.mean + 1.5 * stats.directions[0])).max() < 1e-9 * np.abs(ref).max():
+        return False, "the slider counts standard deviations: multiply the direction by 1.5 sigma_1"
+    return False, f"relative error {err:.2e}; the code is mean + s sigma_1 d_1"
+
+
+# ------------------------------------------------------------------ 00 overview
+
+
+@exercise(1, "put the number of faces with J exactly the identity in my_identity_faces")
+def identity_faces(my_identity_faces, local):
+    _, J = local.frame(1.0, return_jacobians=True)
+    ref = int(np.all(J == np.eye(3), axis=(1, 2)).sum())
+    zero = int((local.mask == 0).sum())
+    got = int(my_identity_faces)
+    if got == ref:
+        return True, f"{ref} faces: exactly those with M_j = 0 ({zero} of them), whose code is zero"
+    if got == len(local.mask) - ref:
+        return False, f"{got} is the number of faces that are *not* the identity"
+    return False, f"{got}, expected {ref}; compare J with np.eye(3) exactly (==), face by face"
+
+
+@exercise(2, "put the name of the part farthest from the exact partial pose in my_worst_part")
+def worst_part(my_worst_part, X, exact, hand):
+    d = np.linalg.norm(np.asarray(X) - np.asarray(exact), axis=1)
+    means = {name: d[hand.labels == k].mean() for k, name in enumerate(hand.part_names) if (hand.labels == k).any()}
+    ref = max(means, key=means.get)
+    if my_worst_part == ref:
+        return True, f"{ref}: mean distance {100 * means[ref] / np.linalg.norm(np.ptp(hand.V, axis=0)):.2f}% of the diagonal"
+    if my_worst_part not in means:
+        return False, f"{my_worst_part!r} is not a part name; they are {list(means)}"
+    return False, f"{my_worst_part} has a mean of {means[my_worst_part]:.4f}, {ref} has {means[ref]:.4f}"
+
+
+@exercise(3, "put the RMS (% of the diagonal) of the other mix against its exact pose in my_mix_error")
+def other_mix(my_mix_error, model, hand):
+    from .lesson00 import other_mix as solution
+
+    ref = solution(model, hand)["pandas"]
+    got = float(my_mix_error)
+    if abs(got - ref) < 1e-3 * ref:
+        return True, f"{got:.2f}% of the diagonal"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref:.3f}: thumb from the fist, fingers from the pinch, the rest at rest"
+
+
+# ------------------------------------------------------------------ 06 masked interpolation
+
+
+@exercise(1, "put the largest |J difference| of your soft face in my_clock_gap")
+def clock_gap(my_clock_gap, learned, soft_mask):
+    got = float(my_clock_gap)
+    if not np.isfinite(got) or got < 0:
+        return False, f"{got} is not a distance"
+    if got < 1e-4:
+        return True, f"{got:.1e}: the face's Jacobian at t = 1 under the mask is the whole shape's at t = M_j (float32 round-off)"
+    j = int(np.argmin(np.abs(soft_mask - 0.5)))
+    _, J_soft = learned.frame(1.0, mask=soft_mask, return_jacobians=True)
+    _, J_t = learned.frame(float(soft_mask[j]), mask=np.ones(len(soft_mask)), return_jacobians=True)
+    return False, (f"{got:.2e} is too large (face {j}: {np.abs(J_soft[j] - J_t[j]).max():.1e}); "
+                   "compare the same face, at t = M_j with the full mask (np.ones), not the soft one")
+
+
+@exercise(2, "put the error (% of the diagonal) of the thumb's partial pose with the wrist at rest in my_error")
+def error_without_wrist(my_error, model, ds, hand):
+    from .lesson06 import error_without_wrist as solution
+
+    ref = solution(model, ds, hand, 1)["wrist at rest"]
+    got = float(my_error)
+    if abs(got - ref) < 1e-3 * ref + 1e-6:
+        return True, f"{got:.2f}% of the diagonal"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, (f"{got:.3f}, expected about {ref:.3f}: the target's parameters with wrist_flex and wrist_abd "
+                   "set to 0, posed, encoded, decoded under the partial's mask at t = 1")
+
+
+@exercise(3, "put the number of faces with an edge creased above half of the largest crease in my_crease_faces")
+def crease_faces(my_crease_faces, change, edge_faces, band):
+    top = change[band].max()
+    strong = band & (change > 0.5 * top)
+    ref = len(np.unique(edge_faces[strong]))
+    got = int(my_crease_faces)
+    if got == ref:
+        return True, f"{ref} faces share the {int(strong.sum())} most creased edges of the band"
+    every = len(np.unique(edge_faces[change > 0.5 * change.max()]))
+    if got == every and every != ref:
+        return False, f"{got} counts edges outside the seam band too (the knuckles fold by themselves); use band"
+    return False, f"{got}, expected {ref}: faces of the band's edges whose change exceeds half of the band's largest"
+
+
+# ------------------------------------------------------------------ 07 pose mixing and statistics
+
+
+@exercise(1, "put the RMS (% of the diagonal) of the normalised mix in my_normalized_error")
+def normalized_mix(my_normalized_error, model, hand, T_A, T_B, regions, exact):
+    from pandas_nb import interpolate
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.metrics import rms_over_diag
+
+    X = interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=True)
+    ref = 100 * rms_over_diag(X, exact, diag=bounding_box_diagonal(hand.V))
+    got = float(my_normalized_error)
+    if abs(got - ref) < 1e-3 * ref:
+        return True, f"{got:.2f}% of the diagonal: each region got half of its target's code"
+    if abs(got - ref / 100) < 1e-3 * ref / 100:
+        return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
+    return False, f"{got:.3f}, expected about {ref:.3f}: mix_poses(..., normalize=True) against the exact mix"
+
+
+@exercise(2, "put the R^2 of wrist_flex on the new poses in my_r2")
+def probe_r2(my_r2, predicted, new, hand):
+    j = hand.dof_names.index("wrist_flex")
+    ref = 1 - np.mean((predicted[:, j] - new[:, j]) ** 2) / new[:, j].var()
+    got = float(my_r2)
+    if abs(got - ref) < 1e-6:
+        return True, f"R^2 = {got:.3f}"
+    corr2 = np.corrcoef(predicted[:, j], new[:, j])[0, 1] ** 2
+    if abs(got - corr2) < 1e-6:
+        return False, f"{got:.3f} is the squared correlation; R^2 = 1 - mean squared error / variance of the truth"
+    return False, f"{got:.3f}, expected {ref:.3f}: 1 - mean((predicted - true)^2) / var(true), for wrist_flex only"
+
+
+@exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")
+def thumb_direction(my_direction, coords, poses, hand):
+    j = hand.dof_names.index("thumb_cmc_abd")
+    corr = [abs(np.corrcoef(coords[:, i], poses[:, j])[0, 1]) for i in range(min(8, coords.shape[1]))]
+    ref = int(np.argmax(corr))
+    got = int(my_direction)
+    if got == ref:
+        return True, f"direction {ref} (d_{ref + 1} in the text), |correlation| {corr[ref]:.2f}"
+    if got == ref + 1:
+        return False, f"{got}: count from 0 (d_1 is index 0)"
+    return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"
+
+
+# ------------------------------------------------------------------ 05 training
+
+
+@exercise(1, "put the validation split's identity baseline (a fraction, not %) in my_val_baseline")
+def val_baseline(my_val_baseline, ds):
+    from pandas_nb.metrics import rms_over_diag
+
+    ref = float(np.mean([rms_over_diag(ds.source, ds.V[i], align="centroid") for i in ds.split("val")]))
+    got = float(my_val_baseline)
+    if abs(got - ref) < 1e-6 * max(ref, 1e-12) + 1e-12:
+        return True, f"{100 * ref:.2f}% of the diagonal over {len(ds.split('val'))} poses"
+    if abs(got - 100 * ref) < 1e-4 * 100 * ref:
+        return False, f"{got:.3f} is in %: give the fraction ({ref:.5f})"
+    return False, f"{got:.5f}, expected {ref:.5f}: the source against each val pose, align='centroid', then the mean"
+
+
+@exercise(2, "put the normal term of identity Jacobians in my_normal_term")
+def identity_normal_term(my_normal_term, V_S, T, F):
+    from pandas_nb.mesh import face_normals
+
+    ref = float(np.mean(1.0 - (face_normals(V_S, F) * face_normals(T, F)).sum(1)))
+    got = float(my_normal_term)
+    if abs(got - ref) < 1e-9 + 1e-6 * ref:
+        return True, f"{ref:.4f}: with J = I every face keeps its source normal, n_j(I) = n_j(S)"
+    return False, f"{got:.5f}, expected {ref:.5f}: the mean over faces of 1 - n_j(T) . n_j(S)"
+
+
+@exercise(3, "put the normal-term weight on raw coordinates in my_lambda_raw")
+def lambda_raw(my_lambda_raw, lambda_n, diag):
+    ref = lambda_n * diag ** 2
+    got = float(my_lambda_raw)
+    if abs(got - ref) < 1e-9 * ref:
+        return True, f"{ref:.3e} = lambda_n s^2: multiplying the loss by s^2 puts the vertex term on raw coordinates"
+    if abs(got - lambda_n / diag ** 2) < 1e-9 * ref:
+        return False, "that is lambda_n / s^2: the vertex term is divided by s^2, so the whole loss is multiplied by s^2"
+    return False, f"{got:.3e}, expected {ref:.3e}"
+
+
 # ------------------------------------------------------------------ 08 scans and remeshed targets
 
 

@@ -57,7 +57,8 @@ class MaskEditor:
         falloff: initial falloff width (default 0).
         center: initial ball centre vertex or None (no ball until one is picked).
         geodesic: ``"heat"`` or ``"exact"`` (see :class:`pandas_nb.masks.GeodesicDistance`).
-        **view: options of :func:`pandas_nb.viz.plot`.
+        **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
+            ``"painted mask (red: M = 1)"``).
 
     Attributes:
         mask_vertices: (n,) float64 in [0, 1], the mask shown on the vertices.
@@ -97,7 +98,7 @@ class MaskEditor:
 
         view.setdefault("controls", False)
         view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **view)
+        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **{"title": "painted mask (red: M = 1)", **view})
         self.part_boxes = [W.Checkbox(value=False, description=name, indent=False,
                                       layout=W.Layout(width="auto"))
                            for name in self.part_names]
@@ -209,6 +210,33 @@ class MaskEditor:
         """Call ``callback(editor)`` after every change of the mask."""
         self._callbacks.append(callback)
 
+    def drive(self, interpolator, player=None):
+        """Make this editor's mask the mask of ``interpolator``, now and after every change, and
+        refresh ``player`` (an :class:`~pandas_nb.viz.InterpolationPlayer` that plays it).
+
+        Args:
+            interpolator: anything with a settable per-face ``mask`` attribute, e.g. a
+                :class:`pandas_nb.interpolate.Interpolator` (its ``frame`` then decodes under the
+                painted mask).
+            player: optional player whose decoder reads ``interpolator``; its cached frames are
+                dropped and the current frame decoded again on every change
+                (:meth:`~pandas_nb.viz.InterpolationPlayer.refresh`).
+        """
+        if not hasattr(interpolator, "mask"):
+            raise ValueError(f"drive: {type(interpolator).__name__} has no 'mask' attribute "
+                             "(expected a pandas_nb.interpolate.Interpolator)")
+        if player is not None and not callable(getattr(player, "refresh", None)):
+            raise ValueError(f"drive: player {type(player).__name__} has no refresh() method "
+                             "(expected a pandas_nb.viz.InterpolationPlayer)")
+
+        def apply(editor):
+            interpolator.mask = editor.mask_faces
+            if player is not None:
+                player.refresh()
+
+        apply(self)
+        self.on_change(apply)
+
     def save(self, path):
         """Save the per-face mask, (m,) float32, as .npy (what the interpolate CLI takes)."""
         path = str(path)
@@ -220,4 +248,4 @@ class MaskEditor:
     def _repr_mimebundle_(self, **kwargs):
         from .viewer import widget_bundle
 
-        return widget_bundle(self.widget, [self.viewer], **kwargs)
+        return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)
