@@ -216,3 +216,26 @@ def bent_identities(n_per: int = 8, identities: int = 2, held_out: int = 1, seed
     save_dataset(out, np.stack(V), F, splits, source_index=0, family="finger", params=angles, meta_extra=meta,
                  extra_arrays=extra)
     return load_dataset(out)
+
+
+def data_synth_cli(*args):
+    """Run ``python -m data_synth ARGS`` in a fresh process; the completed process (text output)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    return subprocess.run([sys.executable, "-m", "data_synth", *args], capture_output=True, text=True, env=env)
+
+
+def tree_bytes(root) -> dict:
+    """Every file below ``root`` as ``{relative path: bytes}`` (to compare two generated folders)."""
+    import os
+
+    out = {}
+    for dp, _, fs in os.walk(root):
+        for f in fs:
+            p = os.path.join(dp, f)
+            with open(p, "rb") as fh:
+                out[os.path.relpath(p, root)] = fh.read()
+    return out

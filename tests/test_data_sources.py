@@ -3,16 +3,14 @@
 import json
 import os
 import shutil
-import subprocess
-import sys
 
 import igl
 import numpy as np
 import pytest
+from conftest import SMALL_FACES, data_synth_cli, tree_bytes
 
 import data_synth
 from pandas_nb.dataset import Dataset, load_dataset, save_dataset, save_npz
-from conftest import SMALL_FACES
 
 FACES = SMALL_FACES["hand"]
 K, H, M, N = 3, 1, 2, 15
@@ -232,31 +230,17 @@ def test_bad_arguments(tmp_path):
     assert not os.listdir(tmp_path), "a refused dataset writes nothing"
 
 
-def _cli(*args):
-    env = dict(os.environ, PYTHONPATH=os.getcwd())
-    return subprocess.run([sys.executable, "-m", "data_synth", *args], capture_output=True, text=True, env=env)
-
-
-def _tree_bytes(root):
-    out = {}
-    for dp, _, fs in os.walk(root):
-        for f in fs:
-            p = os.path.join(dp, f)
-            out[os.path.relpath(p, root)] = open(p, "rb").read()
-    return out
-
-
 def test_cli_several_sources_same_seed_same_bytes(tmp_path):
     args = ["make", "--family", "hand", "--n", "7", "--faces", str(FACES), "--frames", "2", "--scans", "1",
             "--identities", "2", "--holdout-identities", "1", "--remeshed-faces", "1200", "--quiet"]
     for name in "ab":
-        r = _cli(*args, "--seed", "3", "--out", str(tmp_path / name))
+        r = data_synth_cli(*args, "--seed", "3", "--out", str(tmp_path / name))
         assert r.returncode == 0, r.stderr
-    a, b = _tree_bytes(tmp_path / "a"), _tree_bytes(tmp_path / "b")
+    a, b = tree_bytes(tmp_path / "a"), tree_bytes(tmp_path / "b")
     assert a == b
     assert {"sequences/fist_id1.npz", "sequences/fist_id2.npz", "partials/partials_id2.npz", "scans/scan_id1_000.ply",
             "remeshed/faces_1200.npz"} <= set(a)
-    r = _cli("make", "--family", "hand", "--n", "5", "--identities", "2", "--out", str(tmp_path / "c"))
+    r = data_synth_cli("make", "--family", "hand", "--n", "5", "--identities", "2", "--out", str(tmp_path / "c"))
     assert r.returncode == 2 and "n must be >= 6 = 3 x 2 identities" in r.stderr
-    r = _cli("make", "--family", "ict_face", "--n", "5", "--identities", "2", "--out", str(tmp_path / "d"))
+    r = data_synth_cli("make", "--family", "ict_face", "--n", "5", "--identities", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "--identities do not apply to --family ict_face" in r.stderr

@@ -1,19 +1,20 @@
 """data_synth: templates, skinning, poses, sequences, partial poses, scans, CLI determinism."""
 
-import os
-import subprocess
-import sys
 
 import igl
 import numpy as np
 import pytest
+from conftest import SMALL_FACES, data_synth_cli, tree_bytes
 from scipy.spatial.transform import Rotation
 
 import data_synth
 from data_synth.remesh import min_angle_stats, topology_report
+from data_synth.skinning import (
+    dual_quaternion_skinning,
+    forward_kinematics,
+    rotation_to_quaternion,
+)
 from pandas_nb.metrics import chamfer
-from data_synth.skinning import dual_quaternion_skinning, forward_kinematics, rotation_to_quaternion
-from conftest import SMALL_FACES
 
 FAMILIES = data_synth.FAMILIES
 
@@ -302,30 +303,16 @@ def test_clear_errors():
         data_synth.make_dataset("hand", 2, 0, "/nonexistent", faces=SMALL_FACES["hand"], progress=False)
 
 
-def _cli(*args):
-    env = dict(os.environ, PYTHONPATH=os.getcwd())
-    return subprocess.run([sys.executable, "-m", "data_synth", *args], capture_output=True, text=True, env=env)
-
-
-def _tree_bytes(root):
-    out = {}
-    for dp, _, fs in os.walk(root):
-        for f in fs:
-            p = os.path.join(dp, f)
-            out[os.path.relpath(p, root)] = open(p, "rb").read()
-    return out
-
-
 def test_cli_same_seed_same_bytes(tmp_path):
     args = ["make", "--family", "hand", "--n", "6", "--faces", str(SMALL_FACES["hand"]), "--frames", "3", "--scans", "1", "--quiet"]
     for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
-        r = _cli(*args, "--seed", seed, "--out", str(tmp_path / name))
+        r = data_synth_cli(*args, "--seed", seed, "--out", str(tmp_path / name))
         assert r.returncode == 0, r.stderr
-    a, b, c = (_tree_bytes(tmp_path / n) for n in "abc")
+    a, b, c = (tree_bytes(tmp_path / n) for n in "abc")
     assert set(a) >= {"dataset.json", "shapes.npz", "sequences/fist.npz", "partials/partials.npz", "scans/scan_000.ply"}
     assert a == b
     assert a["shapes.npz"] != c["shapes.npz"]
-    r = _cli("make", "--family", "hand", "--n", "2", "--out", str(tmp_path / "d"))
+    r = data_synth_cli("make", "--family", "hand", "--n", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "n must be >= 3" in r.stderr
 
 

@@ -1,14 +1,19 @@
 """The ICT FaceKit face as a dataset: blendshape poses, true left/right partial poses, determinism."""
 
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import data_synth_cli, tree_bytes
 
 import data_synth
-from data_synth.ict import DEPENDENT, EXCLUSIVE, blendshape_controls, sample_blendshape_weights, side_masks
+from data_synth.ict import (
+    DEPENDENT,
+    EXCLUSIVE,
+    blendshape_controls,
+    sample_blendshape_weights,
+    side_masks,
+)
 from pandas_nb.data import load_ict_face
 from pandas_nb.dataset import load_dataset
 from pandas_nb.mesh import face_areas
@@ -142,29 +147,15 @@ def test_soft_mask_of_the_symmetric_offset_gives_the_one_sided_pose(face):
     np.testing.assert_allclose(mR, [0.25, 0])
 
 
-def _cli(*args):
-    env = dict(os.environ, PYTHONPATH=os.getcwd())
-    return subprocess.run([sys.executable, "-m", "data_synth", *args], capture_output=True, text=True, env=env)
-
-
-def _tree_bytes(root):
-    out = {}
-    for dp, _, fs in os.walk(root):
-        for f in fs:
-            p = os.path.join(dp, f)
-            out[os.path.relpath(p, root)] = open(p, "rb").read()
-    return out
-
-
 def test_cli_same_seed_same_bytes(tmp_path):
     for name, seed in (("a", "2"), ("b", "2"), ("c", "3")):
-        r = _cli("make", "--family", "ict_face", "--n", "4", "--seed", seed, "--out", str(tmp_path / name), "--quiet")
+        r = data_synth_cli("make", "--family", "ict_face", "--n", "4", "--seed", seed, "--out", str(tmp_path / name), "--quiet")
         assert r.returncode == 0, r.stderr
-    a, b, c = (_tree_bytes(tmp_path / n) for n in "abc")
+    a, b, c = (tree_bytes(tmp_path / n) for n in "abc")
     assert set(a) == {"dataset.json", "shapes.npz", "partials/partials.npz", "LICENSE-ICT-FaceKit-MIT.txt"}
     assert a == b
     assert a["shapes.npz"] != c["shapes.npz"] and a["partials/partials.npz"] == c["partials/partials.npz"]
-    r = _cli("make", "--family", "ict_face", "--n", "4", "--faces", "1000", "--scans", "2", "--out", str(tmp_path / "d"))
+    r = data_synth_cli("make", "--family", "ict_face", "--n", "4", "--faces", "1000", "--scans", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "options --faces, --scans do not apply to --family ict_face" in r.stderr
 
 
