@@ -394,12 +394,9 @@ def _csr_from(z: dict, name: str, n: int) -> sp.csr_matrix:
     return sp.csr_matrix((z[f"{name}_data"], z[f"{name}_indices"], z[f"{name}_indptr"]), shape=(n, n))
 
 
-def diffusion_operators(V, F, k: int, cache_dir: str | os.PathLike | None | bool = None) -> DiffusionOperators:
-    """Cached :func:`compute_diffusion_operators` (same cache rules as :func:`eigenbasis`)."""
-    V, F = as_mesh_arrays(V, F)
-    n = len(V)
-    key = cache.content_key("dop", V, F, k=k, version=CACHE_VERSION)
-    path = cache.entry_path(cache_dir, "dop", key)
+def _cached_operators(path, key: str, n: int, k: int, compute) -> DiffusionOperators:
+    """The :class:`DiffusionOperators` stored at ``path`` under ``key`` (``n`` vertices, ``k``
+    eigenpairs), or ``compute()`` stored there when the entry is missing, stale or incomplete."""
     hit = cache.load(path, key, {"mass": (n,), "evals": (k,), "evecs": (n, k), "frames": (n, 3, 3)})
     if hit is not None:
         try:
@@ -409,13 +406,22 @@ def diffusion_operators(V, F, k: int, cache_dir: str | os.PathLike | None | bool
             )
         except (KeyError, ValueError):
             pass  # incomplete entry: recompute below
-    ops = compute_diffusion_operators(V, F, k)
+    ops = compute()
     cache.save(
         path, key,
         {"mass": ops.mass, "evals": ops.evals, "evecs": ops.evecs, "frames": ops.frames,
          **_csr_parts("L", ops.L), **_csr_parts("gx", ops.grad_x), **_csr_parts("gy", ops.grad_y)},
     )
     return ops
+
+
+def diffusion_operators(V, F, k: int, cache_dir: str | os.PathLike | None | bool = None) -> DiffusionOperators:
+    """Cached :func:`compute_diffusion_operators` (same cache rules as :func:`eigenbasis`)."""
+    V, F = as_mesh_arrays(V, F)
+    n = len(V)
+    key = cache.content_key("dop", V, F, k=k, version=CACHE_VERSION)
+    path = cache.entry_path(cache_dir, "dop", key)
+    return _cached_operators(path, key, n, k, lambda: compute_diffusion_operators(V, F, k))
 
 
 
@@ -577,22 +583,8 @@ def robust_operators(V, F, k: int, laplacian_neighbors: int = 10, gradient_neigh
     key = cache.content_key("rop", V, F, k=k, laplacian_neighbors=int(laplacian_neighbors),
                             gradient_neighbors=int(gradient_neighbors), version=CACHE_VERSION)
     path = cache.entry_path(cache_dir, "rop", key)
-    hit = cache.load(path, key, {"mass": (n,), "evals": (k,), "evecs": (n, k), "frames": (n, 3, 3)})
-    if hit is not None:
-        try:
-            return DiffusionOperators(
-                hit["mass"], _csr_from(hit, "L", n), hit["evals"], hit["evecs"],
-                _csr_from(hit, "gx", n), _csr_from(hit, "gy", n), hit["frames"],
-            )
-        except (KeyError, ValueError):
-            pass
-    ops = compute_robust_operators(V, F, k, laplacian_neighbors, gradient_neighbors)
-    cache.save(
-        path, key,
-        {"mass": ops.mass, "evals": ops.evals, "evecs": ops.evecs, "frames": ops.frames,
-         **_csr_parts("L", ops.L), **_csr_parts("gx", ops.grad_x), **_csr_parts("gy", ops.grad_y)},
-    )
-    return ops
+    return _cached_operators(path, key, n, k,
+                             lambda: compute_robust_operators(V, F, k, laplacian_neighbors, gradient_neighbors))
 
 
 # ------------------------------------------------------------------------------ references
