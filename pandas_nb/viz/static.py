@@ -81,6 +81,15 @@ def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, ele
 
 
 
+def _same_scale(axes) -> None:
+    """Give every panel the largest panel's extent (centred on its own), so sizes compare."""
+    half = max(max(np.diff(ax.get_xlim())[0], np.diff(ax.get_ylim())[0]) for ax in axes) / 2
+    for ax in axes:
+        cx, cy = np.mean(ax.get_xlim()), np.mean(ax.get_ylim())
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cy - half, cy + half)
+
+
 def _frame_axes(ax, xy, title) -> None:
     """Fit the limits of ``ax`` to the projected points ``xy`` (with a 4% margin), equal aspect, no
     axes, and the title."""
@@ -195,12 +204,7 @@ def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, backg
             raise ValueError("each mesh is (V, F) or (V, F, c)")
         draw(ax, m[0], m[1], m[2] if len(m) == 3 else None, on=None if ons is None else ons[i],
              title=None if titles is None else titles[i], **options)
-    # one scale for all panels, so sizes compare
-    half = max(max(np.diff(ax.get_xlim())[0], np.diff(ax.get_ylim())[0]) for ax in axes) / 2
-    for ax in axes:
-        cx, cy = np.mean(ax.get_xlim()), np.mean(ax.get_ylim())
-        ax.set_xlim(cx - half, cx + half)
-        ax.set_ylim(cy - half, cy + half)
+    _same_scale(axes)
     return _png(fig, dpi)
 
 
@@ -309,11 +313,7 @@ def render_fields(meshes, titles=None, ons=None, *, cmap="viridis", vmin=None, v
         ax.set_facecolor(background)
         draw(ax, V, F, c, on=None if ons is None else ons[i], cmap=cmap, vmin=lo, vmax=hi,
              title=None if titles is None else titles[i], **options)
-    half = max(max(np.diff(ax.get_xlim())[0], np.diff(ax.get_ylim())[0]) for ax in axes) / 2
-    for ax in axes:
-        cx, cy = np.mean(ax.get_xlim()), np.mean(ax.get_ylim())
-        ax.set_xlim(cx - half, cx + half)
-        ax.set_ylim(cy - half, cy + half)
+    _same_scale(axes)
     if shared:
         bar = fig.colorbar(ScalarMappable(Normalize(*ranges[0]), cmap), ax=axes, orientation="horizontal",
                            fraction=0.05 if nrows == 1 else 0.03, pad=0.03, shrink=min(0.6, 0.3 * ncols))
