@@ -258,6 +258,16 @@ JS_TRUSTED = """() => {
 }"""
 
 
+def _close(page, ctx) -> None:
+    """Shut the notebook's kernel down from the page, then close the browser context."""
+    try:
+        page.evaluate("() => window.jupyterapp && window.jupyterapp.shell.currentWidget && "
+                      "window.jupyterapp.shell.currentWidget.sessionContext.shutdown()")
+    except Exception as err:  # the page may already be gone; the server fixture deletes sessions
+        print(f"kernel shutdown from the page failed: {err}")
+    ctx.close()
+
+
 @pytest.mark.parametrize("notebook", saved_notebooks(), ids=lambda p: p.name)
 def test_saved_notebook_opens_clean(lab, browser, notebook):
     """Opened trusted and not run, a saved notebook shows all its pictures and no widget error."""
@@ -283,12 +293,7 @@ def test_saved_notebook_opens_clean(lab, browser, notebook):
         assert seen["total"] == expected and seen["loaded"] == expected, \
             f"{seen['loaded']} of {seen['total']} pictures loaded, the saved notebook has {expected}"
     finally:
-        try:
-            page.evaluate("() => window.jupyterapp && window.jupyterapp.shell.currentWidget && "
-                          "window.jupyterapp.shell.currentWidget.sessionContext.shutdown()")
-        except Exception as err:  # the page may already be gone; the server fixture deletes sessions
-            print(f"kernel shutdown from the page failed: {err}")
-        ctx.close()
+        _close(page, ctx)
 
 
 @pytest.mark.parametrize("notebook", widget_notebooks(), ids=lambda p: p.name)
@@ -423,9 +428,4 @@ def test_notebook_widgets_render_and_respond(lab, browser, notebook):
     finally:
         (ARTIFACTS / f"{name}_pixels.json").write_text(json.dumps(report, indent=1))
         (ARTIFACTS / f"{name}_console.log").write_text("\n".join(f"[{t}] {m}" for t, m in console))
-        try:
-            page.evaluate("() => window.jupyterapp && window.jupyterapp.shell.currentWidget && "
-                          "window.jupyterapp.shell.currentWidget.sessionContext.shutdown()")
-        except Exception as err:  # the page may already be gone; the server fixture deletes sessions
-            print(f"kernel shutdown from the page failed: {err}")
-        ctx.close()
+        _close(page, ctx)
