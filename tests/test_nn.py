@@ -335,3 +335,17 @@ def test_block_parts_are_what_forward_uses(sphere1):
     torch.testing.assert_close(gy, torch.sparse.mm(dt.grad_y, d))
     torch.testing.assert_close(g, block.gradient_features(gx, gy))
     torch.testing.assert_close(block(x, dt), x + block.mlp(torch.cat([x, d, g], dim=-1)))
+
+
+def test_context_cache_evicts_the_least_recently_used():
+    from pandas_nb.nn.model import ContextCache
+
+    cache = ContextCache()
+    a, b, c = object(), object(), object()
+    cache.put("a", a, 2)
+    cache.put("b", b, 2)
+    assert cache.get("a") is a  # "a" becomes the most recent, so "b" goes first
+    cache.put("c", c, 2)
+    assert len(cache) == 2 and cache.get("b") is None and cache.get("a") is a and cache.get("c") is c
+    cache.clear()
+    assert len(cache) == 0 and cache.get("a") is None

@@ -125,6 +125,32 @@ class MeshContext:
         return out if X.dim() == 3 else out[0]
 
 
+class ContextCache:
+    """Mesh contexts by content key, kept in memory: :meth:`put` evicts the least recently used
+    ones beyond ``limit``, :meth:`get` marks a hit as the most recently used."""
+
+    def __init__(self) -> None:
+        self._items: OrderedDict[str, MeshContext] = OrderedDict()
+
+    def get(self, key: str) -> MeshContext | None:
+        ctx = self._items.get(key)
+        if ctx is not None:
+            self._items.move_to_end(key)
+        return ctx
+
+    def put(self, key: str, ctx: MeshContext, limit: int) -> MeshContext:
+        self._items[key] = ctx
+        while len(self._items) > limit:
+            self._items.popitem(last=False)
+        return ctx
+
+    def clear(self) -> None:
+        self._items.clear()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
 class PaNDaS(nn.Module):
     """The PaNDaS model (see the module docstring). ``PaNDaS(config: PaNDaSConfig)``."""
 
@@ -138,7 +164,7 @@ class PaNDaS(nn.Module):
                                n_bands=c.spectral_bands, band_max=c.spectral_band_max, scaling=c.spectral_scaling)
         self.h = JacobianGenerator(c.local_dim, c.code_dim, c.gen_width, c.gen_layers, c.gen_groups)
         self.max_cached_contexts = int(max_cached_contexts)
-        self._contexts: OrderedDict[str, MeshContext] = OrderedDict()
+        self._contexts = ContextCache()
         self._coarse = CoarseMeshes()
 
     # ------------------------------------------------------------------ precomputation
@@ -166,7 +192,6 @@ class PaNDaS(nn.Module):
         key = content_key("context", V, F, k=k, dtype=str(dtype), device=str(device), coord_scale=self.config.coord_scale)
         hit = self._contexts.get(key)
         if hit is not None:
-            self._contexts.move_to_end(key)
             return hit
         ops = diffusion_operators(V, F, k, cache_dir=cache_dir)
         dt = diffusion_tensors(ops, F, self.config.k_eig, dtype, device)
@@ -185,10 +210,7 @@ class PaNDaS(nn.Module):
             edges=t(np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1), torch.float64),
             bbox_diagonal=float(bounding_box_diagonal(V)),
         )
-        self._contexts[key] = ctx
-        while len(self._contexts) > self.max_cached_contexts:
-            self._contexts.popitem(last=False)
-        return ctx
+        return self._contexts.put(key, ctx, self.max_cached_contexts)
 
     def prepare_target(self, V, F=None, cache_dir=None, robust: bool | None = None) -> MeshContext:
         """Context of a target, which is only encoded, so it needs only the encoder's operators.
@@ -252,7 +274,6 @@ class PaNDaS(nn.Module):
                           coord_scale=self.config.coord_scale)
         hit = self._contexts.get(key)
         if hit is not None:
-            self._contexts.move_to_end(key)
             return hit
         ops = robust_operators(V, F_raw, k, cache_dir=cache_dir)
         n = len(V)
@@ -272,10 +293,7 @@ class PaNDaS(nn.Module):
             bbox_diagonal=float(bounding_box_diagonal(V)),
             raw=True,
         )
-        self._contexts[key] = ctx
-        while len(self._contexts) > self.max_cached_contexts:
-            self._contexts.popitem(last=False)
-        return ctx
+        return self._contexts.put(key, ctx, self.max_cached_contexts)
 
     def moved(self, ctx: MeshContext, rotation, translation=None) -> MeshContext:
         """The context of the mesh moved rigidly, ``x -> rotation @ x + translation``, reusing ``ctx``'s operators.
@@ -321,7 +339,7 @@ class PaNDaS(nn.Module):
         return ctx if R is None else self.prepare(R.to_coarse(ctx.V), R.F_c)
 
     def _apply(self, fn, *args, **kwargs):  # .to()/.double() etc.: contexts hold old-device tensors
-        self._contexts = OrderedDict()
+        self._contexts = ContextCache()
         return super()._apply(fn, *args, **kwargs)
 
     # ------------------------------------------------------------------ the three parts

@@ -44,8 +44,6 @@ True
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import numpy as np
 import torch
 import torch.nn as nn
@@ -54,7 +52,7 @@ from ..cache import content_key
 from ..config import NJF_PRESETS, NJFConfig
 from ..mesh import as_mesh_arrays, bounding_box_diagonal, face_areas, face_normals
 from .generator import GroupNorm
-from .model import MeshContext
+from .model import ContextCache, MeshContext
 
 __all__ = ["NJFConfig", "NJF_PRESETS", "PointNetEncoder", "NJFGenerator", "NJF"]
 
@@ -117,7 +115,7 @@ class NJF(nn.Module):
         self.f = PointNetEncoder(N_FEATURES, c.point_width, c.point_layers, c.code_dim)
         self.h = NJFGenerator(N_FEATURES, c.code_dim, c.gen_width, c.gen_layers, c.gen_groups)
         self.max_cached_contexts = int(max_cached_contexts)
-        self._contexts: OrderedDict[str, MeshContext] = OrderedDict()
+        self._contexts = ContextCache()
 
     @property
     def _dtype(self) -> torch.dtype:
@@ -128,7 +126,7 @@ class NJF(nn.Module):
         return self.h.out.weight.device
 
     def _apply(self, fn, *args, **kwargs):  # .to()/.double(): contexts hold old-device tensors
-        self._contexts = OrderedDict()
+        self._contexts = ContextCache()
         return super()._apply(fn, *args, **kwargs)
 
     def clear_cache(self) -> None:
@@ -144,7 +142,6 @@ class NJF(nn.Module):
         key = content_key("njf-context", V, F, dtype=str(dtype), device=str(device), coord_scale=self.config.coord_scale)
         hit = self._contexts.get(key)
         if hit is not None:
-            self._contexts.move_to_end(key)
             return hit
         A = face_areas(V, F)
         if not A.sum() > 0:
@@ -160,10 +157,7 @@ class NJF(nn.Module):
             edges=t(np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1), torch.float64),
             bbox_diagonal=float(bounding_box_diagonal(V)),
         )
-        self._contexts[key] = ctx
-        while len(self._contexts) > self.max_cached_contexts:
-            self._contexts.popitem(last=False)
-        return ctx
+        return self._contexts.put(key, ctx, self.max_cached_contexts)
 
     def local_features(self, ctx: MeshContext) -> torch.Tensor:
         """``f (m, 6)``: each face's centroid (network coordinates) and unit normal."""
