@@ -84,10 +84,8 @@ def _template(ds):
 
 def identities(run, ds, n_poses):
     test = ds.split("test")[:n_poses]
-    source_of = getattr(ds, "source_of", None)
-    rest = (lambda i: ds.V[source_of[i]]) if source_of is not None else (lambda i: ds.source)
     # each test pose decoded on its own identity's rest pose
-    train_err = [run.errors((rest(i), ds.F), [(ds.V[i], ds.F)], ds.V[[i]])[0] for i in test]
+    train_err = [run.errors((ds.V[ds.source_of[i]], ds.F), [(ds.V[i], ds.F)], ds.V[[i]])[0] for i in test]
     run.record("reconstruction", "pandas", "rms_over_diag", np.mean(train_err), split="test", n=len(test))
     if "test_identities" in ds.meta["splits"]:
         idx = ds.split("test_identities")[:n_poses]
@@ -135,14 +133,13 @@ def remesh(run, ds, n_poses, base):
 
 
 def scans(run, ds):
-    source_of = getattr(ds, "source_of", None)
     rows = {k: [] for k in ("registered", "scan_in_dataset_frame", "scan_misaligned_aligned", "scan_misaligned_as_is",
                             "non_manifold", "point_cloud")}
     raw = {"non_manifold": {"chamfer": [], "hausdorff": []}, "point_cloud": {"chamfer": [], "hausdorff": []}}
     angles = []
     for sc in ds.scans:
         truth = ds.V[sc.pose_index]
-        src = (ds.V[source_of[sc.pose_index]] if source_of is not None else ds.source, ds.F)  # the pose's own identity
+        src = (ds.V[ds.source_of[sc.pose_index]], ds.F)  # the pose's own identity
         diag = float(np.linalg.norm(truth.max(0) - truth.min(0)))
         rows["registered"] += run.errors(src, [(truth, ds.F)], [truth])
         clean, _ = run.reconstruct(src, (sc.aligned(), sc.F))

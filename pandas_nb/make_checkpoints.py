@@ -277,15 +277,11 @@ def _worker(rec: dict, data: str, out_path: str, progress: bool, cache_dir) -> i
 def identity_baseline(data, split: str = "test") -> float:
     """Mean RMS/diag of each pose's *source* (moved to the pose's vertex mean) against the split's
     poses: the error of a model that does nothing, to read the trained numbers against."""
-    import numpy as np
-
     from .dataset import load_dataset
     from .metrics import rms_over_diag
 
     ds = load_dataset(data) if isinstance(data, (str, os.PathLike)) else data
-    source_of = getattr(ds, "source_of", None)
-    source_of = np.full(len(ds.V), ds.source_index) if source_of is None else source_of
-    errs = [rms_over_diag(ds.V[int(source_of[i])], ds.V[int(i)], align="centroid") for i in ds.split(split)]
+    errs = [rms_over_diag(ds.V[int(ds.source_of[i])], ds.V[int(i)], align="centroid") for i in ds.split(split)]
     return sum(errs) / max(len(errs), 1)
 
 

@@ -118,16 +118,14 @@ def _step_generator(seed: int, rank: int, step: int) -> torch.Generator:
 
 
 def _sources_of(ds) -> np.ndarray:
-    """(N,) int64 index of every shape's source (all ``source_index`` for a single-source dataset)."""
-    so = getattr(ds, "source_of", None)
-    return np.full(len(ds.V), int(ds.source_index), np.int64) if so is None else np.asarray(so, np.int64)
+    """(N,) int64 index of every shape's source (``Dataset.source_of``: all ``source_index`` for a
+    single-source dataset)."""
+    return np.asarray(ds.source_of, np.int64)
 
 
 def _identity_of_source(ds) -> dict:
     """source index -> identity number (its position in ``ds.sources``)."""
-    sources = getattr(ds, "sources", None)
-    sources = [int(ds.source_index)] if sources is None else [int(s) for s in sources]
-    return {s: i for i, s in enumerate(sources)}
+    return {int(s): i for i, s in enumerate(ds.sources)}
 
 
 def _spread(indices, identity, cap: int) -> list[int]:
