@@ -1,4 +1,5 @@
-"""The sizes of the course notebooks' runs, and the short-run switch ``PANDAS_NB_FAST``.
+"""The sizes of the course notebooks' runs, the short-run switch ``PANDAS_NB_FAST``, and
+:func:`expect`, the check a lesson writes beside every number its prose relies on.
 
 A notebook reads its dataset sizes, training steps and collection sizes from one call,
 ``sizes = course_sizes()``, so that a lesson has no ``if FAST:`` branch: the same cells run with
@@ -11,16 +12,30 @@ small ones (:data:`SHORT`) that only check that every cell still runs.
 True
 >>> fast_mode({"PANDAS_NB_FAST": "0"}), fast_mode({"PANDAS_NB_FAST": "1"}), fast_mode({})
 (False, True, False)
+
+A number from a solver, a BLAS reduction or a trained model differs in its last digits across CPUs,
+thread counts and library releases, so a lesson does not pin its printed digits: it states what
+it expects with a tolerance, and :func:`expect` says in words what was expected when it fails:
+
+>>> expect(3.1416, near=3.14159, rel=1e-3, what="pi")
+>>> expect(0.8, below=1.0, what="the masked error over the error of doing nothing")
+>>> expect(2.5, below=1.0, what="the masked error over the error of doing nothing")
+Traceback (most recent call last):
+...
+AssertionError: expected the masked error over the error of doing nothing to be below 1, got 2.5
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["FAST_ENV", "fast_mode", "CourseSizes", "FULL", "SHORT", "course_sizes"]
+import numpy as np
+
+__all__ = ["FAST_ENV", "fast_mode", "CourseSizes", "FULL", "SHORT", "course_sizes", "expect"]
 
 #: the environment variable of the short-run switch
 FAST_ENV = "PANDAS_NB_FAST"
@@ -85,3 +100,49 @@ def course_sizes(fast: bool | None = None) -> CourseSizes:
         fast: force one or the other (default: :func:`fast_mode` of the environment).
     """
     return SHORT if (fast_mode() if fast is None else bool(fast)) else FULL
+
+
+def _fmt(x) -> str:
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def expect(value, near=None, *, rel: float | None = None, abs: float | None = None,  # noqa: A002
+           below=None, above=None, what: str = "the value") -> None:
+    """Check a number (or every entry of an array) that a lesson's prose relies on.
+
+    Args:
+        value: a number or an array-like of numbers.
+        near: the expected value; the tolerance is ``abs`` plus ``rel * |near|`` (at least one of
+            the two must be given with ``near``).
+        rel, abs: relative and absolute tolerance around ``near``.
+        below, above: strict bounds (each optional, combinable with ``near``).
+        what: what the value is, in words; it starts the error message.
+
+    Returns:
+        None (so that a check as the last line of a cell prints nothing).
+
+    Raises:
+        AssertionError: a plain sentence naming ``what``, what was expected and what came out;
+            a NaN never passes.
+        ValueError: no expectation given, or ``near`` without a tolerance.
+    """
+    if near is None and below is None and above is None:
+        raise ValueError("expect: give near= (with rel= or abs=), below= or above=")
+    if near is not None and rel is None and abs is None:
+        raise ValueError("expect: near= needs a tolerance, rel= or abs=")
+    x = np.asarray(value, dtype=np.float64)
+    shown = _fmt(float(x)) if x.ndim == 0 else f"{np.array2string(x, precision=4, threshold=8)}"
+    if not np.all(np.isfinite(x)):
+        raise AssertionError(f"expected {what} to be a finite number, got {shown}")
+    problems = []
+    if near is not None:
+        tol = (0.0 if abs is None else float(abs)) + (0.0 if rel is None else float(rel) * math.fabs(float(near)))
+        if np.any(np.abs(x - float(near)) > tol):
+            rel_txt = f" ({rel:.0%} relative)" if rel is not None and abs is None and rel >= 0.01 else ""
+            problems.append(f"within {_fmt(tol)}{rel_txt} of {_fmt(float(near))}")
+    if below is not None and not np.all(x < below):
+        problems.append(f"below {_fmt(below)}")
+    if above is not None and not np.all(x > above):
+        problems.append(f"above {_fmt(above)}")
+    if problems:
+        raise AssertionError(f"expected {what} to be {' and '.join(problems)}, got {shown}")

@@ -30,3 +30,23 @@ def test_bad_sizes_are_refused():
         dataclasses.replace(FULL, player_steps=1)
     with pytest.raises(ValueError, match="3 per identity"):
         dataclasses.replace(FULL, identities=4, identity_poses=8)
+
+
+def test_expect_passes_within_its_tolerance_and_says_what_failed():
+    from pandas_nb.course import expect
+
+    expect(1.004, near=1.0, rel=0.005, what="a ratio")
+    expect([0.1, 0.2], below=0.3, above=0.0, what="errors")
+    expect(2.0, near=2.05, abs=0.1, what="a slope")
+    with pytest.raises(AssertionError, match=r"expected a ratio to be within 0.005 of 1, got 1.01"):
+        expect(1.01, near=1.0, rel=0.005, what="a ratio")
+    with pytest.raises(AssertionError, match=r"expected errors to be below 0.3, got \[0.1 0.4\]"):
+        expect([0.1, 0.4], below=0.3, what="errors")
+    with pytest.raises(AssertionError, match="to be below -2 and above 0, got -1"):
+        expect(-1.0, above=0.0, below=-2.0)
+    with pytest.raises(AssertionError, match="finite"):
+        expect(float("nan"), below=1.0, what="the loss")
+    with pytest.raises(ValueError, match="tolerance"):
+        expect(1.0, near=1.0)
+    with pytest.raises(ValueError, match="near="):
+        expect(1.0)
