@@ -12,7 +12,7 @@ For a data_synth hand at about 5k and 20k faces (target: the last pose of the "f
   and an empty cache: slider callback, decode, buffer update.
 - playback (precomputed frames): the same slider step on a player given ``frames (K, n, 3)``.
 - static PNG: ``viz.render`` of one frame (matplotlib, 400 x 400 px), median of 3.
-- learned PaNDaS slider step (the classroom demo, :class:`pandas_nb.viz.app.DemoApp` on the shipped
+- learned PaNDaS slider step (the classroom demo, :class:`pandas_nb.demo.app.DemoApp` on the shipped
   ``body`` model, 5000 faces, target ``raise_arms``): ``app.t_slider.value = t`` on a t not decoded
   yet, i.e. slider callback, one generator pass on the masked faces, one Poisson solve, the buffer
   update and the locality number; with the gallery's default ball mask and with every face
@@ -87,7 +87,7 @@ def bench_learned(steps, model="body"):
     """Kernel-side slider steps of the demo app on a shipped model (see the module docstring)."""
     import tempfile
 
-    from pandas_nb.viz.app import DemoApp
+    from pandas_nb.demo.app import DemoApp
 
     n_steps = steps + 1
     with tempfile.TemporaryDirectory() as tmp:

@@ -23,7 +23,8 @@ Commands:
   ``--start A`` the frames go from the pose A to the target, decoded on the source's mesh with the
   code ``(1 - t) z_A + t z_T``; a mask then acts relative to A (``z_A + t M (z_T - z_A)``: outside
   the mask the shape stays at A's decoded pose). The frames are ``DIR/frame_000.obj ...``
-  (zero-padded so that they sort by t) plus ``DIR/frames.json`` listing the files and their times.
+  (zero-padded so that they sort by t) plus ``DIR/frames.json`` listing the files and their times
+  (the frame folder, :mod:`pandas_nb.frames`).
 * ``demo``: the classroom demo, a local web page (Voilà) with the widgets and no code
   (:mod:`pandas_nb.demo`; run ``demo --help``)::
 
@@ -37,28 +38,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 from pathlib import Path
 
 from . import demo
 
-__all__ = ["main", "build_parser", "run_interpolate", "frame_names"]
+__all__ = ["main", "build_parser", "run_interpolate"]
 
 #: commands whose arguments are parsed by another module's ``cli_main(argv)``
 _DELEGATED = {"train": ("pandas_nb.train", "fit a PaNDaS model on a dataset (see `train --help`)")}
-
-
-def frame_names(n_frames: int, prefix: str = "frame", suffix: str = ".obj") -> list[str]:
-    """File names for ``n_frames`` frames that sort by time (zero-padded, at least 3 digits).
-
-    >>> frame_names(3)
-    ['frame_000.obj', 'frame_001.obj', 'frame_002.obj']
-    >>> frame_names(1200, suffix=".ply")[-1]
-    'frame_1199.ply'
-    """
-    width = max(3, len(str(n_frames - 1)))
-    return [f"{prefix}_{i:0{width}d}{suffix}" for i in range(n_frames)]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -114,10 +102,11 @@ def run_interpolate(args: argparse.Namespace) -> int:
     """The ``interpolate`` command (see the module docstring). Returns the exit status."""
     import numpy as np
 
+    from .checkpoint import resolve_checkpoint
+    from .frames import write_frames
     from .interpolate import Interpolator
     from .masks import load_mask
-    from .mesh import load_mesh, load_target, save_mesh
-    from .checkpoint import resolve_checkpoint
+    from .mesh import load_mesh, load_target
 
     if args.frames < 2:
         raise ValueError(f"--frames must be >= 2 (the frames include t = 0 and t = 1), got {args.frames}")
@@ -145,10 +134,6 @@ def run_interpolate(args: argparse.Namespace) -> int:
     ts = np.linspace(0.0, 1.0, args.frames)
     frames = interp.frames(ts, batch_size=args.batch_size, progress=True)
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    names = frame_names(args.frames, suffix="." + args.format)
-    for name, X in zip(names, frames):
-        save_mesh(args.out / name, X, F_S)
     meta = {
         "ckpt": str(ckpt),
         "source": str(args.source),
@@ -160,9 +145,8 @@ def run_interpolate(args: argparse.Namespace) -> int:
         "start_alignment": _alignment_info(interp.start_alignment),
         "mask": None if args.mask is None else str(args.mask),
         "t": ts.tolist(),
-        "files": names,
     }
-    (args.out / "frames.json").write_text(json.dumps(meta, indent=2) + "\n")
+    names = write_frames(args.out, frames, F_S, meta, suffix="." + args.format)
     print(f"wrote {len(names)} frames to {args.out} ({names[0]} .. {names[-1]})")
     return 0
 

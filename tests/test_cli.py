@@ -8,12 +8,6 @@ import pytest
 from pandas_nb import checkpoint, cli
 
 
-def test_frame_names_sort_by_time():
-    for k in (2, 10, 1001):
-        names = cli.frame_names(k)
-        assert len(set(names)) == k and sorted(names) == names
-
-
 def test_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "pandas_nb", "--help"], capture_output=True, text=True, check=True)
     assert "interpolate" in out.stdout and "train" in out.stdout

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pandas_nb.demo import server_settings, voila_argv
-from pandas_nb.viz.app import DemoApp, displacement_outside, output_path, read_mask_upload
+from pandas_nb.demo.app import DemoApp, displacement_outside, output_path, read_mask_upload
 
 
 # ----------------------------------------------------------------------------- locality number
@@ -145,6 +145,7 @@ def test_mixing_sums_the_region_codes(app):
 
 def test_save_mask_and_frames_for_the_command_line(app, tmp_path):
     from pandas_nb import cli
+    from pandas_nb.frames import frame_names
     from pandas_nb.mesh import load_mesh
 
     path = app.save_mask("masks/index")
@@ -154,7 +155,7 @@ def test_save_mask_and_frames_for_the_command_line(app, tmp_path):
     assert "leaves the output folder" in app.message.value and not (app.out_dir.parent / "escape.npy").exists()
     folder = app.save_frames("run1")
     meta = json.loads((folder / "frames.json").read_text())
-    assert meta["files"] == cli.frame_names(len(app.ts)) and meta["model"] == "hand"
+    assert meta["files"] == frame_names(len(app.ts)) and meta["model"] == "hand"
     # the saved command decodes the same frames from the saved files
     cwd = os.getcwd()
     try:

@@ -1,4 +1,4 @@
-"""The classroom demo: the widget app of :mod:`pandas_nb.viz.app` as a web page with no code.
+"""The classroom demo: the widget app of :mod:`pandas_nb.demo.app` as a web page with no code.
 
 ``pandas-nb demo`` (or ``python -m pandas_nb demo``, or ``bash scripts/demo.sh`` from a clone)
 serves ``demo.ipynb`` beside this file with Voilà, which runs the notebook in a kernel and shows
@@ -10,7 +10,7 @@ two-core machine two threads made a slider step ten times slower, not faster).
 
 Safety: the server listens on 127.0.0.1 unless ``--host``/``--network`` says otherwise, and any
 other address needs a token (generated when none is given, printed on start). Saved files go
-under the ``--out`` folder only (:func:`pandas_nb.viz.app.output_path`). The page loads nothing
+under the ``--out`` folder only (:func:`pandas_nb.demo.app.output_path`). The page loads nothing
 from outside the server: the Voilà template ``pandas-nb`` (``jupyter/voila/templates/``) drops the
 lab template's two links to a CDN.
 """
@@ -38,10 +38,10 @@ DEFAULT_PORT = 8866
 
 
 def app_from_environment():
-    """The :class:`~pandas_nb.viz.app.DemoApp` for the models in ``$PANDAS_NB_DEMO_MODELS``
+    """The :class:`~pandas_nb.demo.app.DemoApp` for the models in ``$PANDAS_NB_DEMO_MODELS``
     (comma-separated; default all that have a checkpoint and a gallery) saving under
     ``$PANDAS_NB_DEMO_OUT`` (default ``./demo_output``)."""
-    from ..viz.app import DemoApp
+    from .app import DemoApp  # torch and the widgets: only in the kernel, not for `pandas-nb demo --help`
 
     names = [s for s in os.environ.get(ENV_MODELS, "").split(",") if s]
     return DemoApp(names or None, out_dir=os.environ.get(ENV_OUT, "demo_output"))

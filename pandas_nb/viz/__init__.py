@@ -6,8 +6,9 @@
 - :class:`PoseMixer`: region -> target pose dropdowns.
 - :class:`CodeExplorer`: sliders along PCA directions of the code.
 - :mod:`pandas_nb.viz.static`: ``render`` / ``render_row`` / ``plot_curves`` -> PNG bytes.
-- :class:`pandas_nb.viz.app.DemoApp`: the whole classroom demo page on a shipped model (served by
-  ``pandas-nb demo``; import it from its module, it loads torch).
+
+The widgets take the arrays and callables they are given; none loads a checkpoint or a file. The
+classroom page that does, on the shipped models, is :class:`pandas_nb.demo.app.DemoApp`.
 """
 from .explorer import CodeExplorer, pca
 from .mask import GeodesicDistance, MaskEditor, part_mask

@@ -1,7 +1,9 @@
 r"""The classroom demo as one widget app: pick a model and a target, paint a mask, play, mix, save.
 
 :class:`DemoApp` builds the whole page of ``pandas-nb demo`` (served without code by Voilà, see
-:mod:`pandas_nb.demo`) for a list of shipped model names. For the chosen model it shows
+:mod:`pandas_nb.demo`) for a list of shipped model names. It is the one place of the presentation
+layer that loads checkpoints and galleries (:class:`DemoModel`); the widgets of :mod:`pandas_nb.viz`
+it shows only take the arrays and callables given to them. For the chosen model it shows
 
 - a gallery of the model's target poses (:mod:`pandas_nb.gallery`, thumbnails rendered at build time);
 - three views with one camera: the source coloured by the mask (the :class:`~pandas_nb.viz.MaskEditor`'s
@@ -10,11 +12,11 @@ r"""The classroom demo as one widget app: pick a model and a target, paint a mas
 - the locality of the edit as a number, updated with every frame (:func:`displacement_outside`);
 - pose mixing region by region, :math:`z_j = \sum_i M_{i,j} z_i` over the gallery's regions
   (:func:`pandas_nb.interpolate.mix_codes`), in a fourth view;
-- saving the mask (``.npy``) and the frames (``.obj``, plus what the command line needs to redo them)
-  under one output folder, and loading a mask file.
+- saving the mask (``.npy``) and the frames (a frame folder, :mod:`pandas_nb.frames`, plus what the
+  command line needs to redo them) under one output folder, and loading a mask file.
 
 All frames of one model come from one :class:`~pandas_nb.interpolate.Interpolator` built on the
-source (local features ``u`` and the Poisson factorisation once); target codes are encoded on
+source by :class:`DemoModel` (local features ``u`` and the Poisson factorisation once); target codes are encoded on
 first use and kept. A slider step is one generator pass on the masked faces, one solve and one
 buffer upload; frames are cached per t until the mask or the target changes.
 
@@ -25,18 +27,23 @@ from __future__ import annotations
 
 import html
 import io
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from ..gallery import check_demo_models
+from ..checkpoint import load_checkpoint, pretrained
+from ..frames import write_frames
+from ..gallery import check_demo_models, load_gallery
+from ..interpolate import Interpolator, encode, mix_codes
 from ..masks import mask_from_array
+from ..mesh import bounding_box_diagonal, save_mesh
 from ..poisson import untouched_vertices
-from .mask import mask_colors
+from ..viz import MaskEditor, PoseMixer
+from ..viz.mask import mask_colors
+from ..viz.viewer import Viewer, make_camera
 
-__all__ = ["DemoApp", "close_tree", "displacement_outside", "output_path", "read_mask_upload"]
+__all__ = ["DemoApp", "DemoModel", "close_tree", "displacement_outside", "output_path", "read_mask_upload"]
 
 #: RGB of the target view (plain numbers: a colour name would import matplotlib on the first view)
 TARGET_RGB = (0.79, 0.72, 0.61)
@@ -72,8 +79,7 @@ def displacement_outside(X, V, F, mask_faces):
     mask_faces = np.asarray(mask_faces, dtype=np.float64)
     if mask_faces.shape != (len(F),):
         raise ValueError(f"mask_faces must have shape ({len(F)},), got {mask_faces.shape}")
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    d = np.linalg.norm(X - V, axis=1) / diag
+    d = np.linalg.norm(X - V, axis=1) / bounding_box_diagonal(V)
     outside = untouched_vertices(F, mask_faces > 0, len(V))
     return {"n_outside": int(outside.sum()),
             "mean_outside": float(d[outside].mean()) if outside.any() else float("nan"),
@@ -183,14 +189,21 @@ def _percent(x):
 
 
 # ----------------------------------------------------------------------------- the app
-class _ModelState:
-    """What the app keeps per model: gallery, network, interpolator, encoded target codes."""
+class DemoModel:
+    """One shipped model as the demo uses it: its gallery, its network, an interpolator on the
+    gallery's source and the target codes encoded so far. The only place the demo loads a
+    checkpoint or a gallery.
 
-    def __init__(self, name, gallery_dir):
-        from ..checkpoint import load_checkpoint, pretrained
-        from ..gallery import load_gallery
-        from ..interpolate import Interpolator
+    Args:
+        name: a shipped model name with a checkpoint and a gallery.
+        gallery_dir: folder of the galleries (default the package's).
 
+    Attributes:
+        name; gallery (:class:`~pandas_nb.gallery.Gallery`); model (the network); ctx (the source's context); interpolator
+        (:class:`~pandas_nb.interpolate.Interpolator` on the source); codes (dict target -> (r,)).
+    """
+
+    def __init__(self, name, gallery_dir=None):
         self.name = name
         self.gallery = load_gallery(name, gallery_dir)
         self.model = load_checkpoint(pretrained(name))
@@ -201,8 +214,6 @@ class _ModelState:
 
     def code(self, target):
         """(r,) code z(T) - z(S) of a gallery target (encoded once)."""
-        from ..interpolate import encode
-
         if target not in self.codes:
             self.codes[target] = encode(self.model, self.ctx, [(self.gallery.target(target), self.gallery.F)])[0]
         return self.codes[target]
@@ -224,7 +235,8 @@ class DemoApp:
         message, mask_name, frames_name, save_mask_button, save_frames_button, upload: controls.
         editor (:class:`~pandas_nb.viz.MaskEditor`), interp_view, target_view (Viewers), mixer
         (:class:`~pandas_nb.viz.PoseMixer`): the parts of the current model, rebuilt on a switch.
-        state: the current model's gallery (``state.gallery``), network and codes.
+        state: the current model's :class:`DemoModel` (``state.gallery``, network and codes); models
+        are loaded when first shown and kept.
     """
 
     def __init__(self, models=None, *, out_dir="demo_output", n_steps=21, view_size=300, gallery_dir=None):
@@ -294,23 +306,19 @@ class DemoApp:
     # -- models and targets -------------------------------------------------------------------
     @property
     def state(self):
-        """The current model's :class:`_ModelState`."""
+        """The current model's :class:`DemoModel`."""
         return self._states[self.model_dropdown.value]
 
     def _state(self, name):
         if name not in self.models:
             raise ValueError(f"unknown model {name!r}; this demo shows {self.models}")
         if name not in self._states:
-            self._states[name] = _ModelState(name, self.gallery_dir)
+            self._states[name] = DemoModel(name, self.gallery_dir)
         return self._states[name]
 
     def select_model(self, name):
         """Show model ``name``: its gallery, its mask editor, its views and its mixer (rebuilt)."""
         import ipywidgets as W
-
-        from .mask import MaskEditor
-        from .mixer import PoseMixer
-        from .viewer import Viewer, make_camera
 
         st = self._state(name)
         if self.model_dropdown.value != name:
@@ -459,8 +467,6 @@ class DemoApp:
     # -- mixing --------------------------------------------------------------------------------
     def mixed_code(self, assignment):
         """(m, r) code ``sum_i M_i z_i`` for a dict region -> target name or None."""
-        from ..interpolate import mix_codes
-
         st = self.state
         chosen = [(r, t) for r, t in assignment.items() if t is not None]
         if not chosen:
@@ -509,25 +515,19 @@ class DemoApp:
         and ``frames.json`` (times, files, and the ``interpolate`` command that decodes the same
         frames). Returns the folder.
         """
-        from ..cli import frame_names
-        from ..mesh import save_mesh
-
         folder = output_path(self.out_dir, name)
         if folder.exists() and not folder.is_dir():
             raise ValueError(f"{folder} exists and is not a folder")
         g = self.state.gallery
         folder.mkdir(parents=True, exist_ok=True)
-        names = frame_names(len(self.ts))
-        for k, file in enumerate(names):
-            save_mesh(folder / file, self.frame(k), g.F)
         save_mesh(folder / "source.obj", g.V, g.F)
         save_mesh(folder / "target.obj", g.target(self.target), g.F)
         np.save(folder / "mask.npy", self.editor.mask_faces.astype(np.float32))
         command = (f"python -m pandas_nb interpolate --ckpt {g.name} --source source.obj --target target.obj "
                    f"--mask mask.npy --frames {len(self.ts)} --out frames_cli")
-        meta = {"model": g.name, "target": self.target, "t": self.ts.tolist(), "files": names,
-                "source": "source.obj", "target_file": "target.obj", "mask": "mask.npy", "command": command}
-        (folder / "frames.json").write_text(json.dumps(meta, indent=2) + "\n")
+        meta = {"model": g.name, "target": self.target, "t": self.ts.tolist(), "source": "source.obj",
+                "target_file": "target.obj", "mask": "mask.npy", "command": command}
+        names = write_frames(folder, [self.frame(k) for k in range(len(self.ts))], g.F, meta)
         self.message.value = _html_message(f"saved {len(names)} frames to {folder}")
         return folder
 
