@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pandas_nb.mesh import face_normals
+
 from . import families
 from .remesh import mesh_implicit, topology_report
 from .skinning import distance_weights
+from .splits import check_int
 from .template import Template
 
 FAMILIES = ("hand", "body", "face")
@@ -36,8 +39,9 @@ def default_faces(family):
 
 
 def _mesh_cache_key(family, faces, identity, quality_iterations):
-    """Content key of a meshed rest surface: the meshing arguments and the source of the modules
-    that shape the mesh (:func:`pandas_nb.cache.content_key`)."""
+    """Content key of a meshed rest surface: the meshing arguments and the source of the code that
+    shapes the mesh (:func:`pandas_nb.cache.content_key`): the modules ``implicit``, ``remesh`` and
+    ``families``, and the face normals that the edge flips test (:func:`pandas_nb.mesh.face_normals`)."""
     import hashlib
     import inspect
 
@@ -45,7 +49,8 @@ def _mesh_cache_key(family, faces, identity, quality_iterations):
 
     from . import implicit, remesh
 
-    source = hashlib.sha256("".join(inspect.getsource(mod) for mod in (implicit, remesh, families)).encode())
+    code = [inspect.getsource(x) for x in (implicit, remesh, families, face_normals)]
+    source = hashlib.sha256("".join(code).encode())
     return content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
                        quality_iterations=quality_iterations, source=source.hexdigest())
 
@@ -97,8 +102,7 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
     spec = family_spec(family, identity)
     if faces is None:
         faces = spec.default_faces
-    if isinstance(faces, bool) or not isinstance(faces, (int, np.integer)) or faces < 4:
-        raise ValueError(f"faces must be an integer >= 4, got {faces!r}")
+    faces = check_int("faces", faces, 4)
     key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
     if use_cache and key in _CACHE:
         return _CACHE[key]
@@ -257,7 +261,6 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
         mesh would fold (a face normal turning by more than 90 degrees).
     """
     from .implicit import project_to_surface
-    from .remesh import _face_normals
 
     old = family_spec(template.family, template.identity)
     new = family_spec(template.family, identity)
@@ -276,8 +279,8 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
         avg = np.zeros_like(D)
         np.add.at(avg, E[:, 0], D[E[:, 1]])
         X = project_to_surface(new.sdf, X0 + 0.5 * D + 0.5 * avg / cnt, iterations=projection_iterations)
-    n0 = _face_normals(template.V, template.F)
-    n1 = _face_normals(X, template.F)
+    n0 = face_normals(template.V, template.F)
+    n1 = face_normals(X, template.F)
     if ((n0 * n1).sum(1) < 0).any():
         raise ValueError(f"identity {identity} folds the {template.family} mesh; choose values closer to 1")
     if new.region_weights is not None:

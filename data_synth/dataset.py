@@ -13,6 +13,7 @@ from pandas_nb.mesh import write_ply
 from .api import FAMILIES, default_faces, make_template, partial_pose, sample_poses, sequence, with_identity
 from .families import IDENTITY_RANGES, sample_identity
 from .ict import ICT_FAMILY, make_ict_dataset
+from .splits import check_int, check_split_size, split_indices
 
 # the part groups whose partial poses are stored with every dataset
 PARTIAL_GROUPS = {
@@ -20,50 +21,6 @@ PARTIAL_GROUPS = {
     "body": ["left_arm", "right_leg", "upper_body"],
     "face": ["jaw", "mouth_left", "brows"],
 }
-
-
-def _check_int(name, value, low):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
-def _check_n(n, identities):
-    if n < 3 * identities:
-        per = "" if identities == 1 else f" = 3 x {identities} identities"
-        raise ValueError(f"n must be >= {3 * identities}{per} (a source, one validation and one test shape "
-                         f"per identity), got {n}")
-
-
-def split_indices(n, rng, identity_index=None, sources=(0,)):
-    """Train/val/test split of shape indices ``0..n-1``; every source (rest pose) is in train.
-
-    Per identity, about 10% of its shapes go to val and 10% to test (at least one each), the rest
-    of its poses to train. With the defaults there is one identity whose source is shape 0.
-
-    Args:
-        n: number of shapes. rng: ``numpy.random.Generator``.
-        identity_index: (n,) identity of every shape (default: all 0).
-        sources: index of the rest pose of identity ``i`` at position ``i``.
-
-    Returns:
-        dict split name -> sorted list of int.
-    """
-    sources = [int(s) for s in sources]
-    _check_n(n, len(sources))
-    identity_index = np.zeros(n, np.int64) if identity_index is None else np.asarray(identity_index)
-    train, val, test = list(sources), [], []
-    for i in range(len(sources)):
-        idx = np.flatnonzero(identity_index == i)
-        idx = idx[~np.isin(idx, sources)]
-        if len(idx) < 2:
-            raise ValueError(f"identity {i} has {len(idx)} poses; it needs at least 2 (one validation, one test)")
-        perm = rng.permutation(idx)
-        k = max(1, int(round(0.1 * (len(idx) + 1))))
-        test += perm[:k].tolist()
-        val += perm[k : 2 * k].tolist()
-        train += perm[2 * k :].tolist()
-    return {"train": sorted(train), "val": sorted(val), "test": sorted(test)}
 
 
 def _identity_file(path, i):
@@ -244,18 +201,18 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
             raise ValueError(f"family 'ict_face' is the fixed ICT FaceKit mesh with blendshape poses; {', '.join(bad)} "
                              "do not apply to it")
         return make_ict_dataset(n, seed, out, progress=progress)
-    n = _check_int("n", n, 0)
-    seed = _check_int("seed", seed, 0)
-    K = _check_int("identities", identities, 1)
-    H = _check_int("holdout_identities", holdout_identities, 0)
+    n = check_int("n", n, 0)
+    seed = check_int("seed", seed, 0)
+    K = check_int("identities", identities, 1)
+    H = check_int("holdout_identities", holdout_identities, 0)
     if n_scans < 0 or n_partial_targets < 0:
         raise ValueError("n_scans and n_partial_targets must be >= 0")
     if holdout_poses is not None:
-        _check_int("holdout_poses", holdout_poses, 1)
-    remeshed_faces = [_check_int("remeshed face count", c, 4) for c in remeshed_faces]
+        check_int("holdout_poses", holdout_poses, 1)
+    remeshed_faces = [check_int("remeshed face count", c, 4) for c in remeshed_faces]
     if len(set(remeshed_faces)) != len(remeshed_faces):
         raise ValueError(f"remeshed face counts repeat: {remeshed_faces}")
-    _check_n(n, K)
+    check_split_size(n, K)
     T = make_template(family, faces=faces, identity=identity)
     own_faces = default_faces(family) if faces is None else int(faces)
     if own_faces in remeshed_faces:

@@ -34,6 +34,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from pandas_nb.dataset import save_dataset, save_npz
+from pandas_nb.mesh import bounding_box_diagonal
+
+from .splits import check_int, split_indices
 
 ICT_FAMILY = "ict_face"
 LICENSE_FILE = "LICENSE-ICT-FaceKit-MIT.txt"
@@ -68,8 +71,7 @@ def blendshape_controls(face, min_offset=1e-3):
         (list of :class:`Control`, sorted list of excluded names).
     """
     names = [str(x) for x in face.names]
-    diag = float(np.linalg.norm(np.ptp(face.neutral, axis=0)))
-    big = np.linalg.norm(face.deltas, axis=2).max(1) >= min_offset * diag
+    big = np.linalg.norm(face.deltas, axis=2).max(1) >= min_offset * bounding_box_diagonal(face.neutral)
     index = {nm: i for i, nm in enumerate(names)}
     controls, excluded, seen = [], [], set()
     for i, nm in enumerate(names):
@@ -211,10 +213,8 @@ def make_ict_dataset(n, seed, out, active=(2, 6), weight_range=(0.1, 1.0), p_tog
     """
     from pandas_nb.data import load_ict_face
 
-    from .dataset import _check_int, split_indices  # dataset imports this module
-
-    n = _check_int("n", n, 0)
-    seed = _check_int("seed", seed, 0)
+    n = check_int("n", n, 0)
+    seed = check_int("seed", seed, 0)
     face = load_ict_face()
     names = [str(x) for x in face.names]
     controls, excluded = blendshape_controls(face)

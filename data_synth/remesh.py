@@ -12,6 +12,8 @@ from __future__ import annotations
 import igl
 import numpy as np
 
+from pandas_nb.mesh import face_normals
+
 
 def triangle_angles(V, F):
     """(m, 3) interior angles in degrees of triangles ``F (m,3)`` of ``V (n,3)``; column k is at corner k."""
@@ -61,11 +63,6 @@ def _largest_component(V, F):
     return V[used], remap[F]
 
 
-def _face_normals(V, F):
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-
-
 def flip_edges(V, F, max_passes=20):
     """Delaunay edge flips on a closed manifold mesh.
 
@@ -108,7 +105,7 @@ def flip_edges(V, F, max_passes=20):
         seen = set()
         new_faces = []
         touched = []
-        N = _face_normals(V, F)
+        N = face_normals(V, F)
         for i in order:
             e = cand[i]
             fa, fb = f0[e], f1[e]
@@ -120,8 +117,8 @@ def flip_edges(V, F, max_passes=20):
             p, q = tri[(k + 1) % 3], tri[(k + 2) % 3]  # fa = (c, p, q) in order
             t1 = np.array([c[i], p, d[i]])
             t2 = np.array([c[i], d[i], q])
-            n1 = _face_normals(V, t1[None])[0]
-            n2 = _face_normals(V, t2[None])[0]
+            n1 = face_normals(V, t1[None])[0]
+            n2 = face_normals(V, t2[None])[0]
             nref = N[fa] + N[fb]
             nref /= max(np.linalg.norm(nref), 1e-300)
             if n1 @ nref < 0.5 or n2 @ nref < 0.5:

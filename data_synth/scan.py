@@ -25,7 +25,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial.transform import Rotation
 
 from pandas_nb.dataset import Scan
-
+from pandas_nb.mesh import bounding_box_diagonal
 
 
 def _cut_holes(V, F, rng, n_holes, radius):
@@ -85,7 +85,7 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     X = template.pose(params)
     V = S.pose(params)
     F = np.array(S.F)
-    diag = float(np.linalg.norm(X.max(0) - X.min(0)))
+    diag = bounding_box_diagonal(X)
     if noise > 0:
         V = V + rng.normal(scale=noise * diag, size=V.shape)
     centres = []
