@@ -42,7 +42,7 @@ with val/test splits drawn with a seed and an explicit clean-up option (see :fun
 sequences, partials and scans); :meth:`Dataset.from_arrays` builds the same dataset in memory.
 All ``.npz`` files are written by :func:`save_npz`, which is byte-deterministic (fixed zip entry
 dates and order), so the same generator seed gives the same bytes. Scans are written by
-:func:`pandas_nb.mesh.write_ply` (deterministic too; re-exported here).
+:func:`pandas_nb.mesh.write_ply` (deterministic too).
 """
 
 from __future__ import annotations
@@ -57,9 +57,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh import MESH_SUFFIXES, load_mesh, write_ply
+from .mesh import MESH_SUFFIXES, load_mesh
 
-__all__ = ["FORMAT", "VERSION", "save_npz", "array_fingerprint", "write_ply", "Scan", "Remeshed", "Dataset",
+__all__ = ["FORMAT", "VERSION", "save_npz", "array_fingerprint", "Scan", "Remeshed", "Dataset",
            "save_dataset", "load_dataset"]
 
 FORMAT = "pandas-nb-dataset"
@@ -192,20 +192,6 @@ class Dataset:
         if name not in splits:
             raise ValueError(f"unknown split {name!r}; available: {sorted(splits)}")
         return np.asarray(splits[name], np.int64)
-
-    def part_mask(self, parts):
-        """(n,) bool mask of the vertices labelled with any of ``parts`` (names or indices)."""
-        if self.labels is None:
-            raise ValueError("this dataset has no part labels")
-        idx = []
-        for p in [parts] if isinstance(parts, (str, int)) else parts:
-            if isinstance(p, str):
-                if p not in self.part_names:
-                    raise ValueError(f"unknown part {p!r}; parts: {self.part_names}")
-                idx.append(self.part_names.index(p))
-            else:
-                idx.append(int(p))
-        return np.isin(self.labels, idx)
 
     @property
     def sequences(self):

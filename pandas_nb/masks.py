@@ -44,6 +44,7 @@ __all__ = [
     "validate_masks",
     "vertex_to_face_mask",
     "mask_from_vertices",
+    "vertex_mask_from_parts",
     "mask_from_parts",
     "GeodesicDistance",
     "geodesic_distance",
@@ -187,24 +188,31 @@ def mask_from_vertices(F, n_vertices: int, vertex_ids, rule: str = "mean") -> np
     return vertex_to_face_mask(F, w, rule=rule)
 
 
-def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, rule: str = "mean") -> np.ndarray:
-    """Face mask from per-vertex part labels (e.g. ``Dataset.labels``).
+def vertex_mask_from_parts(labels, parts, part_names: Sequence[str] | None = None) -> np.ndarray:
+    """Per-vertex mask of parts: 1 on the vertices labelled with any of ``parts``, 0 elsewhere.
+
+    The one definition of a part mask in the package: :func:`mask_from_parts` carries it to faces,
+    the :class:`~pandas_nb.viz.MaskEditor` unites it with a geodesic ball, and a dataset's parts are
+    ``vertex_mask_from_parts(ds.labels, parts, ds.part_names)``.
 
     Args:
-        F: ``(m, 3) int`` faces.
-        labels: ``(n,) int`` part index per vertex.
+        labels: ``(n,) int`` part index per vertex (e.g. ``Dataset.labels``).
         parts: a part (int index or name) or a sequence of them; the mask is 1 on their union.
         part_names: names of the parts in label order (e.g. ``Dataset.part_names``); needed when
             ``parts`` holds names.
-        rule: see :func:`vertex_to_face_mask`.
 
     Returns:
-        ``(m,) float64``.
+        ``(n,) float64`` with values 0 and 1.
 
-    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
-    >>> mask_from_parts(F, np.array([0, 0, 0, 1]), "palm", part_names=["palm", "thumb"])
-    array([1.        , 0.66666667])
+    Raises:
+        ValueError: no labels (``None``), labels that are not an (n,) integer array, no part, an
+            unknown part name, or an index that no vertex carries.
+
+    >>> vertex_mask_from_parts(np.array([0, 2, 1, 2]), [2]).tolist()
+    [0.0, 1.0, 0.0, 1.0]
     """
+    if labels is None:
+        raise ValueError("labels is None: this mesh has no part labels")
     labels = np.asarray(labels)
     if labels.ndim != 1 or not np.issubdtype(labels.dtype, np.integer):
         raise ValueError(f"labels must be an (n,) integer array, got shape {labels.shape} dtype {labels.dtype}")
@@ -229,7 +237,25 @@ def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, r
             ids.append(int(p))
         else:
             raise ValueError(f"parts must be names or integer indices, got {p!r}")
-    return vertex_to_face_mask(F, np.isin(labels, ids).astype(np.float64), rule=rule)
+    return np.isin(labels, ids).astype(np.float64)
+
+
+def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, rule: str = "mean") -> np.ndarray:
+    """Face mask from per-vertex part labels: :func:`vertex_mask_from_parts` carried to faces.
+
+    Args:
+        F: ``(m, 3) int`` faces.
+        labels, parts, part_names: see :func:`vertex_mask_from_parts`.
+        rule: see :func:`vertex_to_face_mask`.
+
+    Returns:
+        ``(m,) float64``.
+
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> mask_from_parts(F, np.array([0, 0, 0, 1]), "palm", part_names=["palm", "thumb"])
+    array([1.        , 0.66666667])
+    """
+    return vertex_to_face_mask(F, vertex_mask_from_parts(labels, parts, part_names), rule=rule)
 
 
 # --------------------------------------------------------------------------- geodesics

@@ -78,13 +78,6 @@ def test_polar_factors_rotation_and_symmetric_stretch():
     np.testing.assert_allclose(Rf @ Sf, R @ S @ np.diag([1.0, 1.0, -1.0]), atol=1e-10)
 
 
-def test_the_old_viz_import_path_gives_the_same_objects():
-    from pandas_nb.viz import decoders
-
-    assert decoders.JacobianMix is JacobianMix and decoders.JacobianInterpolation is JacobianInterpolation
-    assert decoders.linear_interpolation is linear_interpolation and decoders.polar is polar
-
-
 # ------------------------------------------------------------------------------------ ARAP
 
 

@@ -8,6 +8,7 @@ import pytest
 
 import data_synth
 from pandas_nb.dataset import Dataset, array_fingerprint, load_dataset, save_dataset, save_npz
+from pandas_nb.masks import vertex_mask_from_parts
 from pandas_nb.mesh import load_mesh, write_ply
 from conftest import SMALL_FACES
 
@@ -40,9 +41,10 @@ def test_load_generated_dataset(hand_ds):
     assert len(d.partials) == 3 and d.partials[0]["V"].shape == (len(T.V), 3)
     assert len(d.scans) == 1 and d.scans[0].pose_index in set(d.split("test").tolist())
     assert len(d.fingerprint) == 64
-    np.testing.assert_array_equal(d.part_mask(["index_1", 2]), np.isin(T.labels, [T.part_names.index("index_1"), 2]))
+    np.testing.assert_array_equal(vertex_mask_from_parts(d.labels, ["index_1", 2], d.part_names),
+                                  np.isin(T.labels, [T.part_names.index("index_1"), 2]))
     with pytest.raises(ValueError, match="unknown part"):
-        d.part_mask("tail")
+        vertex_mask_from_parts(d.labels, "tail", d.part_names)
     # partial poses: stored rows are the generator's partial poses of the stored target
     p0 = d.partials[0]
     q, X, m = data_synth.partial_pose(T, d.params[p0["pose_index"]], p0["parts"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pandas_nb import masks
-from pandas_nb.viz import (CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, part_mask, pca,
-                           plot, plot_row, render, render_row)
+from pandas_nb.masks import vertex_mask_from_parts
+from pandas_nb.viz import CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, pca, plot, plot_row, render, render_row
 from pandas_nb.viz.camera import fit_camera, project
 from pandas_nb.viz.colors import resolve_colors, scalars_to_rgb
 
@@ -133,13 +133,13 @@ def test_linked_cameras_share_camera(sphere):
 # ---------------------------------------------------------------------------- masks
 def test_part_mask():
     labels = np.array([0, 0, 1, 2, 1])
-    assert part_mask(labels, [1]).tolist() == [0, 0, 1, 0, 1]
-    assert part_mask(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
+    assert vertex_mask_from_parts(labels, [1]).tolist() == [0, 0, 1, 0, 1]
+    assert vertex_mask_from_parts(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
     F = np.array([[0, 1, 2], [2, 3, 4]])
-    assert np.allclose(masks.vertex_to_face_mask(F, part_mask(labels, [1])),
+    assert np.allclose(masks.vertex_to_face_mask(F, vertex_mask_from_parts(labels, [1])),
                        masks.mask_from_parts(F, labels, [1]))
     with pytest.raises(ValueError, match="integer"):
-        part_mask(labels.astype(float), [1])
+        vertex_mask_from_parts(labels.astype(float), [1])
 
 
 def test_mask_editor_maths_and_save(tmp_path, sphere):

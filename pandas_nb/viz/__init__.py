@@ -11,11 +11,11 @@ The widgets take the arrays and callables they are given; none loads a checkpoin
 classroom page that does, on the shipped models, is :class:`pandas_nb.demo.app.DemoApp`.
 """
 from .explorer import CodeExplorer, pca
-from .mask import GeodesicDistance, MaskEditor, part_mask
+from .mask import MaskEditor
 from .mixer import PoseMixer
 from .player import InterpolationPlayer
 from .static import plot_curves, render, render_row
 from .viewer import Row, Viewer, plot, plot_row
 
 __all__ = ["plot", "plot_row", "Viewer", "Row", "render", "render_row", "plot_curves", "InterpolationPlayer",
-           "MaskEditor", "GeodesicDistance", "PoseMixer", "CodeExplorer", "pca", "part_mask"]
+           "MaskEditor", "PoseMixer", "CodeExplorer", "pca"]

@@ -9,7 +9,8 @@ The maths is :mod:`pandas_nb.masks` (one definition in the package): the ball's 
 (w = 0 gives the binary ball of the paper), the per-face mask is
 :func:`pandas_nb.masks.vertex_to_face_mask` with the ``"mean"`` rule, which is also what
 ``python -m pandas_nb interpolate --mask MASK.npy`` reads back (:func:`pandas_nb.masks.load_mask`).
-The edited vertex mask is the union (pointwise max) of the selected parts and the ball; a mask
+The edited vertex mask is the union (pointwise max) of the selected parts
+(:func:`pandas_nb.masks.vertex_mask_from_parts`) and the ball; a mask
 loaded from a file (:meth:`MaskEditor.load_mask`) joins the union on the faces. The distances
 come from :class:`pandas_nb.masks.GeodesicDistance`, which factors the heat method once per mesh
 and caches one distance field per picked vertex (what a slider needs).
@@ -18,26 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..masks import GeodesicDistance, falloff_weights, vertex_to_face_mask
+from ..masks import GeodesicDistance, falloff_weights, mask_from_array, vertex_mask_from_parts, vertex_to_face_mask
 from .viewer import check_mesh
 
-__all__ = ["MaskEditor", "GeodesicDistance", "part_mask", "mask_colors"]
-
-
-def part_mask(labels, selected):
-    """(n,) float64 per-vertex mask: 1 on vertices whose label is in ``selected``, else 0.
-
-    Args:
-        labels: (n,) integer part label per vertex.
-        selected: iterable of part ids (ints).
-
-    >>> part_mask(np.array([0, 2, 1, 2]), [2]).tolist()
-    [0.0, 1.0, 0.0, 1.0]
-    """
-    labels = np.asarray(labels)
-    if labels.ndim != 1 or labels.dtype.kind not in "iu":
-        raise ValueError(f"labels must be a 1-D integer array, got shape {labels.shape} dtype {labels.dtype}")
-    return np.isin(labels, np.asarray(list(selected), dtype=np.int64)).astype(np.float64)
+__all__ = ["MaskEditor", "mask_colors"]
 
 
 def mask_colors(mask, base=(0.82, 0.82, 0.82), high=(0.86, 0.18, 0.16)):
@@ -140,7 +125,8 @@ class MaskEditor:
         n = len(self.V)
         m = np.zeros(n)
         if self.labels is not None and self.selected_parts:
-            m = part_mask(self.labels, self.selected_parts)
+            m = vertex_mask_from_parts(self.labels, [self.part_names[i] for i in self.selected_parts],
+                                       self.part_names)
         if self.ball_box.value and self.center is not None:
             ball = falloff_weights(self.geodesic(self.center), self.radius_slider.value,
                                    self.falloff_slider.value, profile="smoothstep")
@@ -196,8 +182,6 @@ class MaskEditor:
         (:func:`pandas_nb.masks.mask_from_array`). It acts on the faces as it is; a vertex shows
         the largest value of its faces. The ``loaded_box`` checkbox (shown from now on) turns it
         off and on."""
-        from ..masks import mask_from_array
-
         self.loaded = mask_from_array(mask, self.F, len(self.V))
         self.loaded_box.unobserve(self._on_control, names="value")
         self.loaded_box.description = str(name)
