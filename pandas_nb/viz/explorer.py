@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .viewer import check_mesh, returned_vertices
+from .options import VIEWER_OPTIONS, split_options
+from .viewer import Viewer, check_mesh, returned_vertices, widget_bundle
 
 
 def pca(codes, k=None):
@@ -41,7 +42,7 @@ class CodeExplorer:
         span: slider range is [-span, span] standard deviations.
         c: colours, see :func:`pandas_nb.viz.plot`.
         **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
-            ``"decoded code"``).
+            ``"decoded code"``; ``static_fallback`` to False).
 
     Attributes:
         sliders (list of FloatSlider), viewer, widget, code ((r,) current), vertices ((n, 3)).
@@ -50,8 +51,6 @@ class CodeExplorer:
     def __init__(self, V, F, decode, mean, directions, stddevs, *, n_sliders=None, span=3.0, c=None,
                  **view):
         import ipywidgets as W
-
-        from .viewer import Viewer
 
         self.V, self.F = check_mesh(V, F)
         if not callable(decode):
@@ -68,8 +67,8 @@ class CodeExplorer:
         if not 1 <= k <= D.shape[0]:
             raise ValueError(f"n_sliders must be in 1..{D.shape[0]}, got {n_sliders}")
         self.decode, self.mean, self.directions, self.stddevs = decode, mean, D[:k], sd[:k]
-        view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, c, **{"title": "decoded code", **view})
+        self.viewer = Viewer(self.V, self.F, c, **split_options(view, VIEWER_OPTIONS, "CodeExplorer",
+                                                                title="decoded code", static_fallback=False))
         self.sliders = [W.FloatSlider(value=0.0, min=-float(span), max=float(span), step=0.05,
                                       description=f"PC {i + 1}", readout_format=".2f",
                                       continuous_update=True) for i in range(k)]
@@ -111,6 +110,4 @@ class CodeExplorer:
         self._apply()
 
     def _repr_mimebundle_(self, **kwargs):
-        from .viewer import widget_bundle
-
         return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

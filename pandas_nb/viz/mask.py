@@ -20,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..masks import GeodesicDistance, falloff_weights, mask_from_array, vertex_mask_from_parts, vertex_to_face_mask
-from .viewer import check_mesh
+from ..mesh import bounding_box_diagonal
+from .options import VIEWER_OPTIONS, split_options
+from .viewer import Viewer, check_mesh, widget_bundle
 
 __all__ = ["MaskEditor", "mask_colors"]
 
@@ -43,7 +45,7 @@ class MaskEditor:
         center: initial ball centre vertex or None (no ball until one is picked).
         geodesic: ``"heat"`` or ``"exact"`` (see :class:`pandas_nb.masks.GeodesicDistance`).
         **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
-            ``"painted mask (red: M = 1)"``).
+            ``"painted mask (red: M = 1)"``; ``controls`` and ``static_fallback`` to False).
 
     Attributes:
         mask_vertices: (n,) float64 in [0, 1], the mask shown on the vertices.
@@ -58,8 +60,6 @@ class MaskEditor:
                  geodesic="heat", **view):
         import ipywidgets as W
         import pythreejs as p3
-
-        from .viewer import Viewer
 
         self.V, self.F = check_mesh(V, F)
         n = len(self.V)
@@ -77,13 +77,13 @@ class MaskEditor:
         self.labels = labels
         self.part_names = list(part_names) if part_names is not None else []
         self.geodesic = GeodesicDistance(self.V, self.F, method=geodesic)
-        diag = float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+        diag = bounding_box_diagonal(self.V)
         self.center = None if center is None else int(center)
         self._callbacks = []
 
-        view.setdefault("controls", False)
-        view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **{"title": "painted mask (red: M = 1)", **view})
+        self.viewer = Viewer(self.V, self.F, mask_colors(np.zeros(n)), **split_options(
+            view, VIEWER_OPTIONS, "MaskEditor", title="painted mask (red: M = 1)", controls=False,
+            static_fallback=False))
         self.part_boxes = [W.Checkbox(value=False, description=name, indent=False,
                                       layout=W.Layout(width="auto"))
                            for name in self.part_names]
@@ -230,6 +230,4 @@ class MaskEditor:
         return path
 
     def _repr_mimebundle_(self, **kwargs):
-        from .viewer import widget_bundle
-
         return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

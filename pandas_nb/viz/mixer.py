@@ -7,7 +7,8 @@ masks M_i and the codes z_i of the chosen targets, then decodes.
 """
 from __future__ import annotations
 
-from .viewer import check_mesh, returned_vertices
+from .options import VIEWER_OPTIONS, split_options
+from .viewer import Viewer, check_mesh, returned_vertices, widget_bundle
 
 SOURCE = "(source)"
 
@@ -23,7 +24,7 @@ class PoseMixer:
         c: colours of the mixed shape (e.g. (n,) region labels), see :func:`pandas_nb.viz.plot`.
         initial: optional dict region -> target name to start from.
         **view: options of :func:`pandas_nb.viz.plot` (``title``, of the saved picture, defaults to
-            ``"mixed pose"``).
+            ``"mixed pose"``; ``static_fallback`` to False).
 
     Attributes:
         dropdowns: dict region -> ``Dropdown``; viewer; widget; assignment (current dict);
@@ -32,8 +33,6 @@ class PoseMixer:
 
     def __init__(self, V, F, mix, regions, targets, *, c=None, initial=None, **view):
         import ipywidgets as W
-
-        from .viewer import Viewer
 
         self.V, self.F = check_mesh(V, F)
         if not callable(mix):
@@ -48,8 +47,8 @@ class PoseMixer:
         if bad:
             raise ValueError(f"initial assignment {bad} names unknown regions or targets")
         self.mix = mix
-        view.setdefault("static_fallback", False)
-        self.viewer = Viewer(self.V, self.F, c, **{"title": "mixed pose", **view})
+        self.viewer = Viewer(self.V, self.F, c, **split_options(view, VIEWER_OPTIONS, "PoseMixer", title="mixed pose",
+                                                                static_fallback=False))
         self.dropdowns = {
             r: W.Dropdown(options=[SOURCE, *targets], value=initial.get(r) or SOURCE, description=r,
                           style={"description_width": "initial"})
@@ -84,6 +83,4 @@ class PoseMixer:
         self._apply()
 
     def _repr_mimebundle_(self, **kwargs):
-        from .viewer import widget_bundle
-
         return widget_bundle(self.widget, [self.viewer], titles=[self.viewer.title], **kwargs)

@@ -14,10 +14,30 @@ forgets decoded frames after the decoder changed (a new mask on the interpolator
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor, wait
+from dataclasses import dataclass
 
 import numpy as np
 
-from .viewer import check_mesh, returned_vertices
+from .options import pop_group
+from .static import render_row
+from .viewer import check_mesh, plot_row, returned_vertices, widget_bundle
+
+
+@dataclass(frozen=True)
+class Playback:
+    """How an :class:`InterpolationPlayer` plays.
+
+    Attributes:
+        n_steps: number of t values when decoding (>= 2).
+        lookahead: frames decoded ahead in the playing direction (0 disables the background worker).
+        interval: milliseconds between Play steps.
+        static_frames: number of times (from 0 to 1) in the saved picture, :meth:`~InterpolationPlayer.filmstrip` (>= 2).
+    """
+
+    n_steps: int = 21
+    lookahead: int = 3
+    interval: int = 80
+    static_frames: int = 5
 
 
 class InterpolationPlayer:
@@ -28,17 +48,15 @@ class InterpolationPlayer:
         F: (m, 3) faces.
         frames: (K, n, 3) precomputed frames for t = linspace(0, 1, K), or None.
         decode: callable ``t (float) -> (n, 3)``, used when ``frames`` is None.
-        n_steps: number of t values when decoding (>= 2).
         target: (n, 3) target vertices for the right view; default the last frame
             (decoded at t = 1 when a callable is given).
         c: colours for all views (see :func:`pandas_nb.viz.plot`).
-        lookahead: frames decoded ahead (0 disables the background worker).
-        interval: milliseconds between Play steps.
         side_by_side: show source | interpolated | target (else the interpolated view only).
         titles: three titles (source, interpolated, target); the filmstrip's panels are titled
             ``"<interpolated>, t = 0.50"``.
-        static_frames: number of times (from 0 to 1) in the saved picture, :meth:`filmstrip` (>= 2).
-        **view: options of :func:`pandas_nb.viz.plot_row` (per view).
+        **options: the fields of :class:`Playback` (``n_steps``, ``lookahead``, ``interval``,
+            ``static_frames``) or ``playback=Playback(...)``, and the options of
+            :func:`pandas_nb.viz.plot_row` (per view).
 
     Attributes:
         t_slider (FloatSlider), play (Play), row (:class:`~pandas_nb.viz.Row`),
@@ -46,13 +64,13 @@ class InterpolationPlayer:
         target ((n, 3) the right view's shape).
     """
 
-    def __init__(self, V, F, frames=None, decode=None, *, n_steps=21, target=None, c=None,
-                 lookahead=3, interval=80, side_by_side=True,
-                 titles=("source", "interpolated", "target"), static_frames=5, **view):
+    def __init__(self, V, F, frames=None, decode=None, *, target=None, c=None, side_by_side=True,
+                 titles=("source", "interpolated", "target"), **options):
         import ipywidgets as W
 
-        from .viewer import plot_row
-
+        play, view = pop_group(options, "playback", Playback, "InterpolationPlayer")
+        n_steps, lookahead, static_frames = play.n_steps, play.lookahead, play.static_frames
+        self.playback = play
         self.V, self.F = check_mesh(V, F)
         if (frames is None) == (decode is None):
             raise ValueError("give exactly one of frames (K, n, 3) or decode (callable t -> (n, 3))")
@@ -96,7 +114,7 @@ class InterpolationPlayer:
         self.viewer = self.row[1] if side_by_side else self.row[0]
         self.t_slider = W.FloatSlider(value=0.0, min=0.0, max=1.0, step=1.0 / (K - 1),
                                       description="t", readout_format=".3f", continuous_update=True)
-        self.play = W.Play(value=0, min=0, max=K - 1, step=1, interval=int(interval),
+        self.play = W.Play(value=0, min=0, max=K - 1, step=1, interval=int(play.interval),
                            description="play")
         self.play.observe(self._on_play, names="value")
         self.t_slider.observe(self._on_t, names="value")
@@ -188,8 +206,6 @@ class InterpolationPlayer:
             n: number of times from 0 to 1 (default ``static_frames``).
             size: (width, height) in inches per panel.
         """
-        from .static import render_row
-
         v = self.viewer
         ks = self.filmstrip_indices(n)
         meshes = [(self.frame(k), self.F, v.rgb) for k in ks]
@@ -200,7 +216,7 @@ class InterpolationPlayer:
             meshes.append((self.target, self.F, tv.rgb))
             titles.append(self.titles[2])
             ons.append(tv.colors_on)
-        return render_row(meshes, titles=titles, ons=ons, elev=v.elev, azim=v.azim, size=size)
+        return render_row(meshes, titles=titles, ons=ons, view=v.view, size=size)
 
     # -- controls -------------------------------------------------------------------------
     def show_frame(self, k):
@@ -235,6 +251,4 @@ class InterpolationPlayer:
         self.widget.close()
 
     def _repr_mimebundle_(self, **kwargs):
-        from .viewer import widget_bundle
-
         return widget_bundle(self.widget, [], picture=self.filmstrip(), **kwargs)

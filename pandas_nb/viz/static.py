@@ -10,12 +10,14 @@ equal axis scales without mplot3d's box.
 from __future__ import annotations
 
 import io
+from dataclasses import replace
 
 import numpy as np
 
 from ..mesh import as_mesh_arrays, face_normals
 from .camera import view_direction
 from .colors import resolve_colors
+from .options import PICTURE_OPTIONS, CameraOptions, Coloring, Shading, split_options
 
 
 def _frame(elev, azim):
@@ -27,58 +29,63 @@ def _frame(elev, azim):
     return right, up2, d
 
 
-def shade(V, F, rgb, on, elev=15.0, azim=30.0, light=(-0.4, 0.6, 0.7), ambient=0.35, diffuse=0.65):
+def shade(V, F, rgb, on, **options):
     """Flat-shaded face colours.
 
     Args:
         V: (n, 3) vertices; F: (m, 3) faces.
         rgb: (n, 3) or (m, 3) colours in [0, 1], on vertices or faces as ``on`` says.
-        light: (3,) light direction in view coordinates (x right, y up, z towards the viewer).
+        **options: the view (``elev``, ``azim``) and the light (``light``, ``ambient``, ``diffuse``),
+            see :mod:`pandas_nb.viz.options`.
 
     Returns:
         (m, 3) float64 shaded face colours in [0, 1].
     """
-    right, up, d = _frame(elev, azim)
-    l_world = np.asarray(light, dtype=np.float64) @ np.stack([right, up, d])
+    o = split_options(options, {"shading": Shading, "view": CameraOptions}, "shade")
+    sh, view = o["shading"], o["view"]
+    right, up, d = _frame(view.elev, view.azim)
+    l_world = np.asarray(sh.light, dtype=np.float64) @ np.stack([right, up, d])
     l_world /= np.linalg.norm(l_world)
     n = face_normals(V, F)  # zero on degenerate faces, which then get the ambient term only
     face_rgb = rgb[F].mean(axis=1) if on == "vertices" else rgb
-    intensity = ambient + diffuse * np.abs(n @ l_world)
+    intensity = sh.ambient + sh.diffuse * np.abs(n @ l_world)
     return np.clip(face_rgb * intensity[:, None], 0.0, 1.0)
 
 
-def draw(ax, V, F, c=None, *, on=None, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0,
-         wireframe=False, wire_color="#222222", title=None, light=(-0.4, 0.6, 0.7), point_size=4.0):
+def draw(ax, V, F, c=None, *, title=None, **options):
     """Draw a flat-shaded mesh into a matplotlib ``Axes`` (equal aspect, no axis box).
 
     Args:
         ax: matplotlib Axes (2-D).
         V: (n, 3) vertices; F: (m, 3) integer faces, or ``None`` for a point cloud (drawn by
-            :func:`draw_points`, ``point_size``; ``wireframe`` and ``light`` do not apply).
+            :func:`draw_points`; ``wireframe`` and ``light`` do not apply).
         c: colours as for :func:`pandas_nb.viz.plot`.
-        elev, azim: view direction in degrees (as the widgets).
-        wireframe: draw the edges on top.
+        title: the panel's title.
+        **options: ``cmap``, ``vmin``, ``vmax``, ``on``; ``elev``, ``azim`` (the widgets' view
+            direction); ``wireframe`` (edges on top), ``wire_color``, ``light``, ``ambient``,
+            ``diffuse``, ``point_size``, ``depth_shading``; or their groups
+            (:mod:`pandas_nb.viz.options`).
     """
     from matplotlib.collections import PolyCollection
 
+    o = split_options(options, {"coloring": Coloring, "shading": Shading, "view": CameraOptions}, "draw")
     if F is None:
-        return draw_points(ax, V, c, cmap=cmap, vmin=vmin, vmax=vmax, elev=elev, azim=azim, title=title,
-                           size=point_size)
+        return draw_points(ax, V, c, title=title, **o)
+    co, sh, view = o["coloring"], o["shading"], o["view"]
     V, F = as_mesh_arrays(V, F, "draw")
-    cols = resolve_colors(c, len(V), len(F), cmap, vmin, vmax, on)
-    right, up, d = _frame(elev, azim)
+    cols = resolve_colors(c, len(V), len(F), co.cmap, co.vmin, co.vmax, co.on)
+    right, up, d = _frame(view.elev, view.azim)
     xy = np.stack([V @ right, V @ up], axis=1)
     depth = (V @ d)[F].mean(axis=1)              # larger = nearer the viewer
     order = np.argsort(depth, kind="stable")     # far first
-    face_rgb = shade(V, F, cols.rgb, cols.on, elev, azim, light)[order]
+    face_rgb = shade(V, F, cols.rgb, cols.on, shading=sh, view=view)[order]
     polys = xy[F[order]]
-    edge = wire_color if wireframe else face_rgb
+    edge = sh.wire_color if sh.wireframe else face_rgb
     coll = PolyCollection(polys, facecolors=face_rgb, edgecolors=edge,
-                          linewidths=0.25 if wireframe else 0.3, antialiaseds=False)
+                          linewidths=0.25 if sh.wireframe else 0.3, antialiaseds=False)
     ax.add_collection(coll)
     _frame_axes(ax, xy, title)
     return coll
-
 
 
 def _same_scale(axes) -> None:
@@ -102,8 +109,7 @@ def _frame_axes(ax, xy, title) -> None:
     if title:
         ax.set_title(title, fontsize=10)
 
-def draw_points(ax, P, c=None, *, cmap="viridis", vmin=None, vmax=None, elev=15.0, azim=30.0, title=None,
-                size=4.0, depth_shading=0.45):
+def draw_points(ax, P, c=None, *, title=None, **options):
     """Draw a point cloud into a matplotlib ``Axes``, in the view of :func:`draw`.
 
     Points are projected orthographically along the view direction and drawn far to near; a
@@ -115,23 +121,27 @@ def draw_points(ax, P, c=None, *, cmap="viridis", vmin=None, vmax=None, elev=15.
         ax: matplotlib Axes (2-D).
         P: (n, 3) points.
         c: ``None``, one colour, (n,) scalars through ``cmap`` or (n, 3) RGB (per point).
-        size: marker area in points^2 (matplotlib's ``s``).
-        depth_shading: how much the farthest point is darkened, in [0, 1).
+        title: the panel's title.
+        **options: ``cmap``, ``vmin``, ``vmax``; ``elev``, ``azim``; ``point_size`` (marker area in
+            points^2, matplotlib's ``s``), ``depth_shading`` (how much the farthest point is
+            darkened, in [0, 1)); or their groups (:mod:`pandas_nb.viz.options`).
     """
+    o = split_options(options, {"coloring": Coloring, "shading": Shading, "view": CameraOptions}, "draw_points")
+    co, sh, view = o["coloring"], o["shading"], o["view"]
     P = np.asarray(P, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or not np.isfinite(P).all():
         raise ValueError(f"draw_points: P must be a non-empty finite (n, 3) array, got shape {P.shape}")
-    if not 0 <= depth_shading < 1:
-        raise ValueError(f"draw_points: depth_shading must be in [0, 1), got {depth_shading}")
-    rgb = resolve_colors(c, len(P), 0, cmap, vmin, vmax, on="vertices").rgb.astype(np.float64)
-    right, up, d = _frame(elev, azim)
+    if not 0 <= sh.depth_shading < 1:
+        raise ValueError(f"draw_points: depth_shading must be in [0, 1), got {sh.depth_shading}")
+    rgb = resolve_colors(c, len(P), 0, co.cmap, co.vmin, co.vmax, on="vertices").rgb.astype(np.float64)
+    right, up, d = _frame(view.elev, view.azim)
     xy = np.stack([P @ right, P @ up], axis=1)
     depth = P @ d                                # larger = nearer the viewer
     order = np.argsort(depth, kind="stable")
     span = np.ptp(depth)
     far = (depth.max() - depth) / span if span > 0 else np.zeros(len(P))
-    shaded = np.clip(rgb * (1.0 - depth_shading * far)[:, None], 0.0, 1.0)
-    coll = ax.scatter(xy[order, 0], xy[order, 1], s=size, c=shaded[order], linewidths=0)
+    shaded = np.clip(rgb * (1.0 - sh.depth_shading * far)[:, None], 0.0, 1.0)
+    coll = ax.scatter(xy[order, 0], xy[order, 1], s=sh.point_size, c=shaded[order], linewidths=0)
     _frame_axes(ax, xy, title)
     return coll
 
@@ -156,31 +166,34 @@ def _png(fig, dpi):
     return buf.getvalue()
 
 
-def render_figure(V, F, c=None, *, size=(4.0, 4.0), dpi=100, background="white", **options):
-    """A matplotlib ``Figure`` (no pyplot state) with one mesh; ``options`` as for :func:`draw`."""
-    fig, (ax,) = _figure(1, size, dpi, background)
-    draw(ax, V, F, c, **options)
+def render_figure(V, F, c=None, *, title=None, **options):
+    """A matplotlib ``Figure`` (no pyplot state) with one mesh; the options of :func:`render`."""
+    o = split_options(options, PICTURE_OPTIONS, "render")
+    pic = o.pop("picture")
+    fig, (ax,) = _figure(1, pic.size, pic.dpi, o["shading"].background)
+    draw(ax, V, F, c, title=title, **o)
     return fig
 
 
-def render(V, F, c=None, *, size=(4.0, 4.0), dpi=100, background="white", **options):
+def render(V, F, c=None, *, title=None, **options):
     """PNG bytes of one mesh (same view as the widgets).
 
     Args:
         V: (n, 3) vertices; F: (m, 3) faces; c: colours as for :func:`pandas_nb.viz.plot`.
-        size: (width, height) in inches; dpi: dots per inch.
-        background: figure colour.
-        **options: ``on``, ``cmap``, ``vmin``, ``vmax``, ``elev``, ``azim``, ``wireframe``,
-            ``title``, ``light`` (see :func:`draw`).
+        title: the picture's title.
+        **options: ``size`` ((width, height) in inches, default (4, 4)), ``dpi`` (100),
+            ``background`` (the figure's colour), and the options of :func:`draw` (``on``,
+            ``cmap``, ``vmin``, ``vmax``, ``elev``, ``azim``, ``wireframe``, ``light``, ...); or
+            their groups (:mod:`pandas_nb.viz.options`).
 
     Returns:
         bytes of a PNG image; show it with ``IPython.display.Image(data)``.
     """
-    return _png(render_figure(V, F, c, size=size, dpi=dpi, background=background, **options), dpi)
+    fig = render_figure(V, F, c, title=title, **options)
+    return _png(fig, fig.dpi)
 
 
-def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, background="white",
-               **options):
+def render_row(meshes, titles=None, ons=None, **options):
     """PNG bytes of meshes side by side (e.g. source | interpolated | target).
 
     Args:
@@ -188,8 +201,7 @@ def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, backg
             (:func:`draw_points`).
         titles: optional list of strings.
         ons: optional list of ``on`` values (``"vertices"``/``"faces"``/None), one per mesh.
-        size: (width, height) in inches per panel.
-        **options: as for :func:`render`.
+        **options: as for :func:`render`; ``size`` is per panel (default (3, 3)).
     """
     meshes = [tuple(m) for m in meshes]
     if not meshes:
@@ -198,14 +210,17 @@ def render_row(meshes, titles=None, ons=None, *, size=(3.0, 3.0), dpi=100, backg
         raise ValueError(f"{len(titles)} titles for {len(meshes)} meshes")
     if ons is not None and len(ons) != len(meshes):
         raise ValueError(f"{len(ons)} 'ons' for {len(meshes)} meshes")
-    fig, axes = _figure(len(meshes), size, dpi, background)
+    o = split_options(options, PICTURE_OPTIONS, "render_row", size=(3.0, 3.0))
+    pic = o.pop("picture")
+    fig, axes = _figure(len(meshes), pic.size, pic.dpi, o["shading"].background)
     for i, (ax, m) in enumerate(zip(axes, meshes)):
         if len(m) not in (2, 3):
             raise ValueError("each mesh is (V, F) or (V, F, c)")
-        draw(ax, m[0], m[1], m[2] if len(m) == 3 else None, on=None if ons is None else ons[i],
-             title=None if titles is None else titles[i], **options)
+        coloring = o["coloring"] if ons is None else replace(o["coloring"], on=ons[i])
+        draw(ax, m[0], m[1], m[2] if len(m) == 3 else None, title=None if titles is None else titles[i],
+             coloring=coloring, shading=o["shading"], view=o["view"])
     _same_scale(axes)
-    return _png(fig, dpi)
+    return _png(fig, pic.dpi)
 
 
 def plot_curves(curves, *, size=(7.0, 3.2), dpi=100, log=True, title=None):
@@ -255,8 +270,7 @@ def _field_range(values, vmin, vmax, symmetric):
     return lo, hi
 
 
-def render_fields(meshes, titles=None, ons=None, *, cmap="viridis", vmin=None, vmax=None, symmetric=False,
-                  shared=False, label=None, ncols=None, size=(3.0, 3.0), dpi=100, background="white",
+def render_fields(meshes, titles=None, ons=None, *, symmetric=False, shared=False, label=None, ncols=None,
                   **options):
     """PNG bytes of scalar fields drawn on meshes, each panel with a title and a colorbar.
 
@@ -264,16 +278,17 @@ def render_fields(meshes, titles=None, ons=None, *, cmap="viridis", vmin=None, v
         meshes: list of (V, F, values), ``values`` (n,) per-vertex or (m,) per-face scalars.
         titles: optional list of strings, one per panel.
         ons: optional list of ``on`` values (``"vertices"``/``"faces"``/None), one per mesh.
-        cmap: colormap name; ``vmin``, ``vmax``: ends of the colour range (default: each panel's
-            minimum and maximum, or the minimum and maximum over all panels with ``shared``).
         symmetric: make the range symmetric about zero (``[-a, a]``, ``a`` the largest magnitude),
             for signed fields such as eigenfunctions (use a diverging ``cmap``).
         shared: one colour range and one colorbar for all panels (values that compare);
             otherwise one colorbar under each panel.
         label: colorbar label.
         ncols: panels per row (default: all in one row).
-        size: (width, height) in inches per panel.
-        **options: ``elev``, ``azim``, ``wireframe``, ``light`` (see :func:`draw`).
+        **options: ``cmap`` (colormap name); ``vmin``, ``vmax``: ends of the colour range (default:
+            each panel's minimum and maximum, or the minimum and maximum over all panels with
+            ``shared``); ``size`` ((width, height) in inches per panel, default (3, 3)), ``dpi``,
+            ``background``; ``elev``, ``azim``, ``wireframe``, ``light`` (see :func:`draw`); or
+            their groups (:mod:`pandas_nb.viz.options`).
 
     The panels share one length scale (as :func:`render_row`), so sizes compare.
     """
@@ -295,8 +310,11 @@ def render_fields(meshes, titles=None, ons=None, *, cmap="viridis", vmin=None, v
         if c.ndim != 1:
             raise ValueError(f"render_fields: values must be (n,) or (m,) scalars, got shape {c.shape}")
         values.append(c)
-    if options.keys() & {"cmap", "vmin", "vmax", "on", "title"}:
-        raise ValueError("render_fields: pass cmap, vmin, vmax, ons and titles as its own arguments")
+    if "on" in options or "title" in options:
+        raise ValueError("render_fields: pass ons and titles as its own arguments")
+    o = split_options(options, PICTURE_OPTIONS, "render_fields", size=(3.0, 3.0))
+    co, pic, background = o["coloring"], o["picture"], o["shading"].background
+    cmap, vmin, vmax, size, dpi = co.cmap, co.vmin, co.vmax, pic.size, pic.dpi
     ncols = len(meshes) if ncols is None else int(ncols)
     if ncols < 1:
         raise ValueError(f"render_fields: ncols must be >= 1, got {ncols}")
@@ -311,8 +329,9 @@ def render_fields(meshes, titles=None, ons=None, *, cmap="viridis", vmin=None, v
         ranges = [_field_range(c, vmin, vmax, symmetric) for c in values]
     for i, (ax, (V, F, _), c, (lo, hi)) in enumerate(zip(axes, meshes, values, ranges)):
         ax.set_facecolor(background)
-        draw(ax, V, F, c, on=None if ons is None else ons[i], cmap=cmap, vmin=lo, vmax=hi,
-             title=None if titles is None else titles[i], **options)
+        draw(ax, V, F, c, title=None if titles is None else titles[i],
+             coloring=replace(co, on=None if ons is None else ons[i], vmin=lo, vmax=hi),
+             shading=o["shading"], view=o["view"])
     _same_scale(axes)
     if shared:
         bar = fig.colorbar(ScalarMappable(Normalize(*ranges[0]), cmap), ax=axes, orientation="horizontal",

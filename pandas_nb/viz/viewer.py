@@ -17,11 +17,14 @@ any other point would first show the mesh off-centre, until the first drag.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..mesh import as_mesh_arrays, vertex_normals
 from .camera import fit_camera, look_at_quaternion
 from .colors import resolve_colors
+from .options import VIEWER_OPTIONS, Coloring, split_options
 from .static import render, render_row
 
 
@@ -49,6 +52,10 @@ def returned_vertices(X, V, what: str) -> np.ndarray:
 class Viewer:
     """Handle on one interactive 3D view of a triangle mesh. Build it with :func:`plot`.
 
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces; c: colours (see :func:`plot`).
+        **options: the options of :func:`plot`, as keywords or groups (:mod:`pandas_nb.viz.options`).
+
     Attributes:
         widget: the ipywidget to display (``Renderer``, or a ``VBox`` with a wireframe checkbox).
         renderer, scene, camera, controls, mesh, wire: the pythreejs objects.
@@ -58,23 +65,20 @@ class Viewer:
         offset: (3,) float64, the scene's shift: a point p of the mesh is drawn (and picked) at
             ``p - offset``.
         colors_on: ``"vertices"`` or ``"faces"`` (fixed at construction).
+        coloring, shading, view, panel: the options (:mod:`pandas_nb.viz.options`); ``view.camera``
+            is the camera in use.
     """
 
-    def __init__(self, V, F, c=None, *, flat=True, wireframe=False, wire_color="#222222",
-                 cmap="viridis", vmin=None, vmax=None, on=None, width=360, height=360,
-                 background="#ffffff", elev=15.0, azim=30.0, fov=30.0, camera=None,
-                 controls=True, static_fallback=True, title=None):
+    def __init__(self, V, F, c=None, **options):
         import ipywidgets as W
         import pythreejs as p3
 
+        o = split_options(options, VIEWER_OPTIONS, "plot")
+        co, sh, view, panel = o["coloring"], o["shading"], o["view"], o["panel"]
         self.V, self.F = check_mesh(V, F)
-        self.title = None if title is None else str(title)
-        self.flat = bool(flat)
-        self.cmap, self.vmin, self.vmax = cmap, vmin, vmax
-        self.elev, self.azim = float(elev), float(azim)
-        self.static_fallback = bool(static_fallback)
-        self.background = background
-        cols = resolve_colors(c, len(self.V), len(self.F), cmap, vmin, vmax, on)
+        self.coloring, self.shading, self.panel = co, sh, replace(
+            panel, title=None if panel.title is None else str(panel.title))
+        cols = resolve_colors(c, len(self.V), len(self.F), co.cmap, co.vmin, co.vmax, co.on)
         self.colors_on = cols.on
         self._rgb = cols.rgb
 
@@ -85,34 +89,42 @@ class Viewer:
         if self.colors_on == "vertices":
             attrs["index"] = p3.BufferAttribute(
                 array=self.F.astype(np.uint32).ravel(), normalized=False)
-        if not self.flat:
+        if not sh.flat:
             attrs["normal"] = p3.BufferAttribute(array=self._normals(self.V), normalized=False)
         self.geometry = p3.BufferGeometry(attributes=attrs)
         material = p3.MeshStandardMaterial(
-            vertexColors="VertexColors", flatShading=self.flat, side="DoubleSide",
+            vertexColors="VertexColors", flatShading=bool(sh.flat), side="DoubleSide",
             roughness=0.8, metalness=0.0, polygonOffset=True, polygonOffsetFactor=1,
             polygonOffsetUnits=1)
+        camera = view.camera
         if camera is None:
-            camera = make_camera(self.V, width / height, elev=elev, azim=azim, fov=fov)
+            camera = make_camera(self.V, panel.width / panel.height, elev=view.elev, azim=view.azim, fov=view.fov)
         self.camera = camera
+        self.view = replace(view, camera=camera)
         self.offset = np.asarray(camera._pandas_target, dtype=np.float64)
         shift = tuple(float(x) for x in -self.offset)
         self.mesh = p3.Mesh(geometry=self.geometry, material=material, position=shift)
-        self.wire = p3.Mesh(geometry=self.geometry, visible=bool(wireframe), position=shift,
-                            material=p3.MeshBasicMaterial(color=wire_color, wireframe=True))
+        self.wire = p3.Mesh(geometry=self.geometry, visible=bool(sh.wireframe), position=shift,
+                            material=p3.MeshBasicMaterial(color=sh.wire_color, wireframe=True))
         # hemisphere lights only: pythreejs 2.4.2's DirectionalLight and PointLight log
         # "Error setting state: t.on is not a function" in the browser (their shadow/target models)
         lights = [p3.AmbientLight(color="#ffffff", intensity=0.3),
                   p3.HemisphereLight(color="#ffffff", groundColor="#303030", position=[0.4, 1.0, 0.7],
                                      intensity=0.9)]
-        self.scene = p3.Scene(children=[self.mesh, self.wire, *lights], background=background)
+        self.scene = p3.Scene(children=[self.mesh, self.wire, *lights], background=sh.background)
         self.controls = p3.OrbitControls(controlling=camera, target=[0.0, 0.0, 0.0])
+        width, height = int(panel.width), int(panel.height)
         self.renderer = p3.Renderer(camera=camera, scene=self.scene, controls=[self.controls],
-                                    width=int(width), height=int(height), antialias=True,
-                                    layout=W.Layout(width=f"{int(width)}px", height=f"{int(height)}px"))
-        self.wireframe_box = W.Checkbox(value=bool(wireframe), description="wireframe", indent=False)
+                                    width=width, height=height, antialias=True,
+                                    layout=W.Layout(width=f"{width}px", height=f"{height}px"))
+        self.wireframe_box = W.Checkbox(value=bool(sh.wireframe), description="wireframe", indent=False)
         W.link((self.wireframe_box, "value"), (self.wire, "visible"))
-        self.widget = W.VBox([self.renderer, self.wireframe_box]) if controls else self.renderer
+        self.widget = W.VBox([self.renderer, self.wireframe_box]) if panel.controls else self.renderer
+
+    @property
+    def title(self):
+        """The title of the saved picture (``panel.title``), or None."""
+        return self.panel.title
 
     # -- buffers -----------------------------------------------------------------------------
     def _positions(self, V):
@@ -153,11 +165,11 @@ class Viewer:
             self.V = V
             with self.geometry.hold_sync():
                 self.position_attribute.array = self._positions(V)
-                if not self.flat:
+                if not self.shading.flat:
                     self.geometry.attributes["normal"].array = self._normals(V)
         if colors is not None:
-            cols = resolve_colors(colors, len(self.V), len(self.F), self.cmap, self.vmin, self.vmax,
-                                  on=self.colors_on)
+            co = self.coloring
+            cols = resolve_colors(colors, len(self.V), len(self.F), co.cmap, co.vmin, co.vmax, on=self.colors_on)
             self._rgb = cols.rgb
             self.color_attribute.array = self._corner_colors(cols.rgb)
 
@@ -170,13 +182,15 @@ class Viewer:
         """Show or hide the wireframe overlay."""
         self.wireframe_box.value = bool(on)
 
-    def to_png(self, **kwargs):
-        """PNG bytes of the current state by the static renderer (same view direction)."""
-        return render(self.V, self.F, self._rgb, on=self.colors_on, elev=self.elev, azim=self.azim,
-                      wireframe=self.wire.visible, background=self.background, **kwargs)
+    def to_png(self, **options):
+        """PNG bytes of the current state by the static renderer (same view direction and shading);
+        ``options`` as for :func:`~pandas_nb.viz.static.render` (e.g. ``size``, ``title``)."""
+        return render(self.V, self.F, self._rgb, **{
+            "coloring": Coloring(on=self.colors_on), "view": self.view,
+            "shading": replace(self.shading, wireframe=self.wire.visible), **options})
 
     def _repr_mimebundle_(self, **kwargs):
-        return widget_bundle(self.widget, [self] if self.static_fallback else [],
+        return widget_bundle(self.widget, [self] if self.panel.static_fallback else [],
                              titles=None if self.title is None else [self.title], **kwargs)
 
 
@@ -192,8 +206,7 @@ def widget_bundle(widget, viewers, titles=None, picture=None, **kwargs):
         bundle["image/png"] = base64.b64encode(picture).decode("ascii")
     elif viewers:
         png = render_row([(v.V, v.F, v.rgb) for v in viewers],
-                         ons=[v.colors_on for v in viewers], elev=viewers[0].elev,
-                         azim=viewers[0].azim, size=(3.0, 3.0), titles=titles)
+                         ons=[v.colors_on for v in viewers], view=viewers[0].view, size=(3.0, 3.0), titles=titles)
         bundle = dict(bundle)
         bundle["image/png"] = base64.b64encode(png).decode("ascii")
     return bundle
@@ -221,7 +234,7 @@ def make_camera(V, aspect=1.0, elev=15.0, azim=30.0, fov=30.0):
     return cam
 
 
-def plot(V, F, c=None, **shading):
+def plot(V, F, c=None, **options):
     """Show a triangle mesh in an interactive 3D view (meshplot's shape).
 
     Args:
@@ -229,16 +242,17 @@ def plot(V, F, c=None, **shading):
         F: (m, 3) integer faces.
         c: colours, chosen by shape: None, one colour, (n,) or (m,) scalars through ``cmap``,
             (n, 3) or (m, 3) RGB in [0, 1] (see :mod:`pandas_nb.viz.colors`).
-        **shading: keyword options of :class:`Viewer`: ``flat`` (True), ``wireframe`` (False),
-            ``wire_color``, ``cmap`` ("viridis"), ``vmin``, ``vmax``, ``on``, ``width``, ``height``,
-            ``background``, ``elev``, ``azim``, ``fov``, ``camera`` (share one), ``controls``
-            (show the wireframe checkbox), ``static_fallback`` (PNG in the saved output),
-            ``title`` (the saved picture's title).
+        **options: ``cmap`` ("viridis"), ``vmin``, ``vmax``, ``on``; ``flat`` (True), ``wireframe``
+            (False), ``wire_color``, ``background``; ``elev``, ``azim``, ``fov``, ``camera`` (share
+            one); ``width``, ``height``, ``controls`` (show the wireframe checkbox),
+            ``static_fallback`` (PNG in the saved output), ``title`` (the saved picture's title);
+            or their groups ``coloring=``, ``shading=``, ``view=``, ``panel=``
+            (:mod:`pandas_nb.viz.options`).
 
     Returns:
         :class:`Viewer`; display it (last expression of a cell) and call ``.update(...)``.
     """
-    return Viewer(V, F, c, **shading)
+    return Viewer(V, F, c, **options)
 
 
 class Row:
@@ -250,7 +264,7 @@ class Row:
         widget: ``HBox`` of titled views.
     """
 
-    def __init__(self, meshes, titles=None, link_cameras=True, static_fallback=True, **shading):
+    def __init__(self, meshes, titles=None, link_cameras=True, static_fallback=True, **options):
         import ipywidgets as W
 
         meshes = [tuple(m) for m in meshes]
@@ -261,19 +275,16 @@ class Row:
                 raise ValueError("each mesh is (V, F) or (V, F, c)")
         if titles is not None and len(titles) != len(meshes):
             raise ValueError(f"{len(titles)} titles for {len(meshes)} meshes")
-        width = shading.pop("width", 300)
-        height = shading.pop("height", 300)
+        o = split_options(options, VIEWER_OPTIONS, "plot_row", width=300, height=300)
+        view, panel = o["view"], replace(o["panel"], controls=False, static_fallback=False)
         camera = None
         if link_cameras:
             allV = np.concatenate([check_mesh(m[0], m[1])[0] for m in meshes])
-            camera = make_camera(allV, width / height, elev=shading.get("elev", 15.0),
-                                 azim=shading.get("azim", 30.0), fov=shading.get("fov", 30.0))
+            camera = make_camera(allV, panel.width / panel.height, elev=view.elev, azim=view.azim, fov=view.fov)
+            view = replace(view, camera=camera)
         self.camera = camera
-        self.viewers = []
-        for m in meshes:
-            self.viewers.append(Viewer(m[0], m[1], m[2] if len(m) == 3 else None, width=width,
-                                       height=height, camera=camera, controls=False,
-                                       static_fallback=False, **shading))
+        self.viewers = [Viewer(m[0], m[1], m[2] if len(m) == 3 else None, coloring=o["coloring"],
+                               shading=o["shading"], view=view, panel=panel) for m in meshes]
         self.static_fallback = bool(static_fallback)
         self.titles = None if titles is None else list(titles)
         boxes = []
@@ -304,16 +315,17 @@ class Row:
                              titles=self.titles, **kwargs)
 
 
-def plot_row(meshes, titles=None, link_cameras=True, **shading):
+def plot_row(meshes, titles=None, link_cameras=True, **options):
     """Several meshes side by side (e.g. source | interpolated | target) with linked cameras.
 
     Args:
         meshes: list of (V, F) or (V, F, c) tuples.
         titles: optional list of strings, one per mesh.
         link_cameras: share one camera (fitted to all meshes) so orbiting one view moves all.
-        **shading: as for :func:`plot`; ``width``/``height`` are per view.
+        **options: as for :func:`plot`; ``width``/``height`` are per view (default 300);
+            ``static_fallback`` puts one PNG of the whole row into the saved output.
 
     Returns:
         :class:`Row`.
     """
-    return Row(meshes, titles=titles, link_cameras=link_cameras, **shading)
+    return Row(meshes, titles=titles, link_cameras=link_cameras, **options)
