@@ -8,8 +8,9 @@ Main entry points (see :mod:`data_synth.api`):
 - :func:`sample_poses` ``(template, n, rng) -> (n,P)``; :func:`sequence` ``(template, name, frames)``;
   :func:`partial_pose` ``(template, params, parts)``; :func:`scan` ``(template, params, seed)``;
   :func:`non_manifold` ``(V, F)``, a raw copy of a surface (doubled faces, fins, a seam).
-- :func:`make_dataset` ``(family, n, seed, out)`` writes the dataset folder read by
-  :func:`pandas_nb.dataset.load_dataset`; the CLI is ``python -m data_synth make``. The family
+- :func:`make_dataset` ``(family, n, seed, out, **options)`` writes the dataset folder read by
+  :func:`pandas_nb.dataset.load_dataset` (what else it holds: :class:`DatasetOptions`, as keywords
+  or one object); the CLI is ``python -m data_synth make``. The family
   ``"ict_face"`` is the shipped ICT FaceKit face posed by its blendshapes (:mod:`data_synth.ict`).
 """
 
@@ -35,8 +36,8 @@ __all__ = [
     "partial_pose", "sample_identity", "sample_poses", "self_intersects", "sequence", "sequence_params",
     "template_report", "with_identity",
 ]
-from .dataset import make_dataset  # noqa: E402
+from .dataset import DatasetOptions, make_dataset  # noqa: E402
 from .ict import ICT_FAMILY, make_ict_dataset  # noqa: E402
 from .scan import non_manifold, scan  # noqa: E402
 
-__all__ += ["ICT_FAMILY", "make_dataset", "make_ict_dataset", "non_manifold", "scan"]
+__all__ += ["ICT_FAMILY", "DatasetOptions", "make_dataset", "make_ict_dataset", "non_manifold", "scan"]

@@ -1,8 +1,17 @@
-"""Writing a generated dataset folder (format: :mod:`pandas_nb.dataset`)."""
+"""Writing a generated dataset folder (format: :mod:`pandas_nb.dataset`).
+
+:func:`make_dataset` takes the family, the number of shapes, the seed and the folder, and what
+else the folder holds as :class:`DatasetOptions` (identities, motions, scans, partial poses,
+remeshed copies), given as keywords or as one object::
+
+    make_dataset("hand", 40, 0, out, identities=3, n_scans=0)
+    make_dataset("hand", 40, 0, out, DatasetOptions(identities=3, n_scans=0))
+"""
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -13,7 +22,10 @@ from pandas_nb.mesh import write_ply
 from .api import FAMILIES, default_faces, make_template, partial_pose, sample_poses, sequence, with_identity
 from .families import IDENTITY_RANGES, sample_identity
 from .ict import ICT_FAMILY, make_ict_dataset
+from .scan import scan
 from .splits import check_int, check_split_size, split_indices
+
+__all__ = ["DatasetOptions", "PARTIAL_GROUPS", "make_dataset"]
 
 # the part groups whose partial poses are stored with every dataset
 PARTIAL_GROUPS = {
@@ -21,6 +33,64 @@ PARTIAL_GROUPS = {
     "body": ["left_arm", "right_leg", "upper_body"],
     "face": ["jaw", "mouth_left", "brows"],
 }
+
+
+@dataclass(frozen=True)
+class DatasetOptions:
+    """What a generated dataset holds besides its ``n`` shapes (see :func:`make_dataset`).
+
+    Attributes:
+        faces: template face count (None: the family's).
+        identity: identity of identity 0's template (dict, None: the family's default).
+        identities: number of training identities K (>= 1), each with its rest pose as a source.
+        holdout_identities: number H of held-out identities (>= 0).
+        holdout_poses: random poses per held-out identity (>= 1; None: as many as identity 0 has
+            in test).
+        frames: frames per named motion (>= 2).
+        n_scans: scans of the first test poses of each identity (>= 0).
+        n_partial_targets: test poses of each identity whose partial poses are stored (>= 0).
+        remeshed_faces: face counts of the remeshed copies (each >= 4, distinct, none the dataset's own).
+
+    Raises:
+        ValueError: a count that is not an integer in its range, or repeated remeshed counts.
+    """
+
+    faces: int | None = None
+    identity: dict | None = None
+    identities: int = 1
+    holdout_identities: int = 0
+    holdout_poses: int | None = None
+    frames: int = 9
+    n_scans: int = 4
+    n_partial_targets: int = 2
+    remeshed_faces: tuple = ()
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        for name, low in (("identities", 1), ("holdout_identities", 0), ("frames", 2), ("n_scans", 0),
+                          ("n_partial_targets", 0)):
+            set_(self, name, check_int(name, getattr(self, name), low))
+        if self.holdout_poses is not None:
+            set_(self, "holdout_poses", check_int("holdout_poses", self.holdout_poses, 1))
+        remeshed = tuple(check_int("remeshed face count", c, 4) for c in self.remeshed_faces)
+        if len(set(remeshed)) != len(remeshed):
+            raise ValueError(f"remeshed face counts repeat: {list(remeshed)}")
+        set_(self, "remeshed_faces", remeshed)
+
+    def changed(self):
+        """Names of the fields that differ from their defaults, sorted."""
+        default = DatasetOptions()
+        return sorted(f.name for f in fields(self) if getattr(self, f.name) != getattr(default, f.name))
+
+
+@dataclass(frozen=True)
+class _Output:
+    """Where and how a dataset is written: the folder, the seed, the options, progress bars."""
+
+    out: str
+    seed: int
+    options: DatasetOptions
+    progress: bool
 
 
 def _identity_file(path, i):
@@ -36,13 +106,14 @@ def _scan_seed(seed, i, k):
     return int(seed) * 1000 + int(k) + 10**9 * int(i)
 
 
-def _write_identity_extras(out, T, i, params, targets, scan_targets, seed, frames, family, tag, progress):
-    """Sequences, partial poses and scans of identity ``i`` (template ``T``); returns their metadata.
+def _write_identity_extras(to, T, i, params, targets, tag):
+    """Sequences, partial poses (of the first ``n_partial_targets`` of ``targets``) and scans (of the
+    first ``n_scans``) of identity ``i`` (template ``T``) into :class:`_Output` ``to``; returns their
+    metadata.
 
     ``tag`` is a dict added to every entry (``{"source": s}`` in multi-source datasets, else empty).
     """
-    from .scan import scan
-
+    out, frames, family = to.out, to.options.frames, T.family
     seqs = {}
     for name in sorted(T.motions):
         P, S = sequence(T, name, frames)
@@ -51,7 +122,7 @@ def _write_identity_extras(out, T, i, params, targets, scan_targets, seed, frame
                                         "t": np.linspace(0, 1, frames).astype(np.float32)})
         seqs[name] = {"file": f, "frames": int(frames), **tag}
     items, PV, PP, PM = [], [], [], []
-    for j in targets:
+    for j in targets[:to.options.n_partial_targets]:
         for g in PARTIAL_GROUPS[family]:
             q, X, m = partial_pose(T, params[j], g)
             items.append({"name": f"{g}_pose{j}", "parts": [g], "affected_parts": [T.part_names[a] for a in T.affected_parts(g)],
@@ -65,8 +136,8 @@ def _write_identity_extras(out, T, i, params, targets, scan_targets, seed, frame
                                                       "mask": np.array(PM, np.float32)})
     scans = []
     desc = f"{family} scans" + (f" (identity {i})" if i else "")
-    for k, j in enumerate(tqdm(scan_targets, desc=desc, disable=not progress)):
-        sc = scan(T, params[j], seed=_scan_seed(seed, i, k))
+    for k, j in enumerate(tqdm(targets[:to.options.n_scans], desc=desc, disable=not to.progress)):
+        sc = scan(T, params[j], seed=_scan_seed(to.seed, i, k))
         f = f"scans/scan_{k:03d}.ply" if i == 0 else f"scans/scan_id{i}_{k:03d}.ply"
         write_ply(os.path.join(out, f), sc.V, sc.F)
         scans.append({"file": f, "pose_index": int(j), "rotation": sc.rotation.tolist(), "translation": sc.translation.tolist(),
@@ -106,8 +177,9 @@ def _write_remeshed(out, remeshed, templates, rows_of, params, progress):
     return entries
 
 
-def _sample_shapes(T, n, seed, K, H, holdout_poses, progress):
-    """The identities and shapes of a dataset (see :func:`make_dataset`).
+def _sample_shapes(T, n, seed, options, progress):
+    """The identities and shapes of a dataset (see :func:`make_dataset`), K = ``options.identities``,
+    H = ``options.holdout_identities``.
 
     Returns:
         templates (K + H :class:`Template`), V (N, n, 3) float64, params (N, P) float64 (float32
@@ -115,6 +187,7 @@ def _sample_shapes(T, n, seed, K, H, holdout_poses, progress):
         held-out identity, 0 without any).
     """
     family = T.family
+    K, H, holdout_poses = options.identities, options.holdout_identities, options.holdout_poses
     rng = np.random.default_rng(seed)
     templates = [T] + [with_identity(T, sample_identity(family, rng)) for _ in range(K - 1)]
     idn_index = np.zeros(n, np.int64)
@@ -148,9 +221,7 @@ def _sample_shapes(T, n, seed, K, H, holdout_poses, progress):
     return templates, V, params, idn_index, sources, splits, M
 
 
-def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partial_targets=2,
-                 identity=None, identities=1, holdout_identities=0, holdout_poses=None, remeshed_faces=(),
-                 progress=True):
+def make_dataset(family, n, seed, out, options=None, *, progress=True, **fields):
     """Generate a dataset folder.
 
     With one identity, shape 0 is the rest pose (the source) and shapes 1..n-1 are random poses
@@ -179,47 +250,35 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
         family: "hand", "body", "face", or "ict_face" (see :func:`data_synth.ict.make_ict_dataset`;
             it takes only ``n``, ``seed``, ``out``, ``progress``). n: number of shapes (>= 3 per identity).
         seed: int >= 0. out: output folder (created; existing generator files are overwritten).
-        faces: template face count (default: the family's).
-        identity: identity of identity 0's template (dict, default: the family's default).
-        identities: number of training identities K (>= 1).
-        holdout_identities: number H of held-out identities (>= 0).
-        holdout_poses: random poses per held-out identity (default: as many as identity 0 has in test).
-        remeshed_faces: face counts of the remeshed variants (each other than the dataset's).
+        options: a :class:`DatasetOptions` (default: its defaults).
+        progress: show progress bars.
+        **fields: fields of :class:`DatasetOptions` (``faces``, ``identity``, ``identities``,
+            ``holdout_identities``, ``holdout_poses``, ``frames``, ``n_scans``,
+            ``n_partial_targets``, ``remeshed_faces``); they override those of ``options``.
 
     Returns:
         str, the output folder.
     """
+    opts = DatasetOptions(**fields) if options is None else replace(options, **fields)
     if family not in FAMILIES + (ICT_FAMILY,):
         raise ValueError(f"unknown family {family!r}; choose one of {FAMILIES + (ICT_FAMILY,)}")
     if family == ICT_FAMILY:
-        extra = {"faces": (faces, None), "frames": (frames, 9), "n_scans": (n_scans, 4),
-                 "n_partial_targets": (n_partial_targets, 2), "identity": (identity, None),
-                 "identities": (identities, 1), "holdout_identities": (holdout_identities, 0),
-                 "holdout_poses": (holdout_poses, None), "remeshed_faces": (tuple(remeshed_faces), ())}
-        bad = sorted(k for k, (v, d) in extra.items() if v != d)
+        bad = opts.changed()
         if bad:
             raise ValueError(f"family 'ict_face' is the fixed ICT FaceKit mesh with blendshape poses; {', '.join(bad)} "
                              "do not apply to it")
         return make_ict_dataset(n, seed, out, progress=progress)
     n = check_int("n", n, 0)
     seed = check_int("seed", seed, 0)
-    K = check_int("identities", identities, 1)
-    H = check_int("holdout_identities", holdout_identities, 0)
-    if n_scans < 0 or n_partial_targets < 0:
-        raise ValueError("n_scans and n_partial_targets must be >= 0")
-    if holdout_poses is not None:
-        check_int("holdout_poses", holdout_poses, 1)
-    remeshed_faces = [check_int("remeshed face count", c, 4) for c in remeshed_faces]
-    if len(set(remeshed_faces)) != len(remeshed_faces):
-        raise ValueError(f"remeshed face counts repeat: {remeshed_faces}")
+    K, H, faces, remeshed_faces = opts.identities, opts.holdout_identities, opts.faces, list(opts.remeshed_faces)
     check_split_size(n, K)
-    T = make_template(family, faces=faces, identity=identity)
+    T = make_template(family, faces=faces, identity=opts.identity)
     own_faces = default_faces(family) if faces is None else int(faces)
     if own_faces in remeshed_faces:
         raise ValueError(f"remeshed face counts must differ from the dataset's own ({own_faces}), got {remeshed_faces}")
     remeshed = {c: make_template(family, faces=c, identity=T.identity) for c in remeshed_faces}
     multi = K > 1 or H > 0
-    templates, V, params, idn_index, sources, splits, M = _sample_shapes(T, n, seed, K, H, holdout_poses, progress)
+    templates, V, params, idn_index, sources, splits, M = _sample_shapes(T, n, seed, opts, progress)
     os.makedirs(out, exist_ok=True)
     for sub in ("sequences", "partials", "scans") + (("remeshed",) if remeshed_faces else ()):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
@@ -229,12 +288,11 @@ def make_dataset(family, n, seed, out, faces=None, frames=9, n_scans=4, n_partia
         targets = [j for j in own if idn_index[j] == i and j != sources[i]]
         test_rows.append([sources[i]] + targets)
         tag = {"source": sources[i]} if multi else {}
-        seqs, partials, scans = _write_identity_extras(out, U, i, params, targets[:n_partial_targets], targets[:n_scans],
-                                                       seed, frames, family, tag, progress)
+        seqs, partials, scans = _write_identity_extras(_Output(out, seed, opts, progress), U, i, params, targets, tag)
         per_identity.append({"index": i, "source": sources[i], "identity": U.identity, "holdout": i >= K,
                              "sequences": seqs, "partials": partials, "scans": scans})
     generator = {"name": "data_synth", "faces": int(len(T.F)), "vertices": int(len(T.V)), "n": int(n),
-                 "frames": int(frames), "identity": T.identity, "limits": T.limits.tolist(),
+                 "frames": int(opts.frames), "identity": T.identity, "limits": T.limits.tolist(),
                  "parents": T.parents.tolist(), "part_groups": T.part_groups,
                  "identities": int(K), "identity_names": sorted(IDENTITY_RANGES[family])}
     meta = {

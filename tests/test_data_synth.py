@@ -316,6 +316,23 @@ def test_cli_same_seed_same_bytes(tmp_path):
     assert r.returncode == 2 and "n must be >= 3" in r.stderr
 
 
+def test_dataset_options_as_one_object_or_as_keywords(tmp_path):
+    opts = data_synth.DatasetOptions(faces=SMALL_FACES["hand"], frames=2, n_scans=1, n_partial_targets=1)
+    data_synth.make_dataset("hand", 6, 5, str(tmp_path / "a"), opts, progress=False)
+    data_synth.make_dataset("hand", 6, 5, str(tmp_path / "b"), faces=SMALL_FACES["hand"], frames=2, n_scans=1,
+                            n_partial_targets=1, progress=False)
+    data_synth.make_dataset("hand", 6, 5, str(tmp_path / "c"), opts, n_scans=0, progress=False)  # a keyword overrides
+    a, b, c = (tree_bytes(tmp_path / n) for n in "abc")
+    assert a == b and "scans/scan_000.ply" in a and "scans/scan_000.ply" not in c
+    assert opts.changed() == ["faces", "frames", "n_partial_targets", "n_scans"]
+    with pytest.raises(ValueError, match="frames must be an integer >= 2"):
+        data_synth.DatasetOptions(frames=1)
+    with pytest.raises(ValueError, match="remeshed face counts repeat"):
+        data_synth.DatasetOptions(remeshed_faces=(1000, 1000))
+    with pytest.raises(TypeError, match="n_identities"):
+        data_synth.make_dataset("hand", 6, 5, str(tmp_path / "d"), n_identities=2)
+
+
 def test_with_identity_keeps_connectivity(tmp_path):
     T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
     idn = {"scale": 1.08, "finger_length": 1.1, "finger_width": 1.06, "palm_width": 0.94}

@@ -528,3 +528,22 @@ def test_saved_pictures_of_widgets_are_titled(sphere, monkeypatch):
     PoseMixer(V, F, lambda a: V, regions=["top"], targets=["big"])._repr_mimebundle_()
     CodeExplorer(V, F, lambda z: V, np.zeros(2), np.eye(2), np.ones(2), title="PC walk")._repr_mimebundle_()
     assert seen == [["painted mask (red: M = 1)"], ["mixed pose"], ["PC walk"]]
+
+
+def test_options_as_keywords_or_groups(sphere):
+    from pandas_nb.viz.options import CameraOptions, Panel, Shading
+
+    V, F = sphere()
+    v = plot(V, F, shading=Shading(wireframe=True), panel=Panel(width=200, height=100, title="t"))
+    assert v.wire.visible and v.renderer.width == 200 and v.renderer.height == 100 and v.title == "t"
+    assert not plot(V, F, shading=Shading(wireframe=True), wireframe=False).wire.visible   # a keyword overrides
+    a = plot(V, F, elev=40.0, azim=-20.0)
+    b = plot(V, F, view=CameraOptions(elev=40.0, azim=-20.0))
+    assert np.allclose(a.camera.position, b.camera.position) and a.view.elev == 40.0
+    assert render(V, F, elev=40.0, size=(2, 2), dpi=40) == render(V, F, view=CameraOptions(elev=40.0), size=(2, 2), dpi=40)
+    with pytest.raises(TypeError, match="wirefram"):
+        plot(V, F, wirefram=True)
+    with pytest.raises(TypeError, match="shading must be a Shading"):
+        plot(V, F, shading={"wireframe": True})
+    with pytest.raises(TypeError, match="width"):
+        render(V, F, width=300)              # a widget option is no option of a picture
