@@ -9,12 +9,18 @@ True
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import os
+
 import numpy as np
 
+from pandas_nb import cache
 from pandas_nb.mesh import face_normals
 
-from . import families
-from .remesh import mesh_implicit, topology_report
+from . import families, implicit, remesh
+from .implicit import project_to_surface
+from .remesh import mesh_implicit, min_angle_stats, topology_report
 from .skinning import distance_weights
 from .splits import check_int
 from .template import Template
@@ -42,26 +48,15 @@ def _mesh_cache_key(family, faces, identity, quality_iterations):
     """Content key of a meshed rest surface: the meshing arguments and the source of the code that
     shapes the mesh (:func:`pandas_nb.cache.content_key`): the modules ``implicit``, ``remesh`` and
     ``families``, and the face normals that the edge flips test (:func:`pandas_nb.mesh.face_normals`)."""
-    import hashlib
-    import inspect
-
-    from pandas_nb.cache import content_key
-
-    from . import implicit, remesh
-
     code = [inspect.getsource(x) for x in (implicit, remesh, families, face_normals)]
     source = hashlib.sha256("".join(code).encode())
-    return content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
+    return cache.content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
                        quality_iterations=quality_iterations, source=source.hexdigest())
 
 
 def _mesh_rest_surface(spec, faces, quality_iterations, cache_dir):
     if cache_dir is False:
         return mesh_implicit(spec.sdf, spec.lo, spec.hi, faces, spec.feature_size, quality_iterations)
-    import os
-
-    from pandas_nb import cache
-
     root = cache.default_cache_dir() if cache_dir is None else cache_dir
     key = _mesh_cache_key(spec.family, faces, spec.identity, quality_iterations)
     path = cache.entry_path(os.path.join(os.fspath(root), "data_synth"), "template", key)
@@ -236,8 +231,6 @@ def partial_pose(template, params, parts):
 
 def template_report(template):
     """Topology summary (see :func:`data_synth.remesh.topology_report`) plus the min-angle statistics."""
-    from .remesh import min_angle_stats
-
     rep = topology_report(template.V, template.F)
     rep.update({f"min_angle_{k}": v for k, v in min_angle_stats(template.V, template.F).items()})
     return rep
@@ -260,8 +253,6 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
         :class:`Template` with the same ``F`` and vertex count; ValueError when the re-shaped
         mesh would fold (a face normal turning by more than 90 degrees).
     """
-    from .implicit import project_to_surface
-
     old = family_spec(template.family, template.identity)
     new = family_spec(template.family, identity)
     scale = (new.hi - new.lo) / (old.hi - old.lo)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .implicit import ellipsoid, round_cone, smooth_union
-from .skinning import frame_from
+from .skinning import frame_from, wendland
 from .template import Dof
 
 
@@ -347,8 +347,6 @@ def body_spec(identity=None):
 # ---------------------------------------------------------------------------------------- face
 def _region_kernel(P, center, radii, core=0.55):
     """Smooth compact region weight: 1 inside ``core`` of the ellipsoid, Wendland falloff to 0 at its boundary."""
-    from .skinning import wendland
-
     q = np.linalg.norm((P - np.asarray(center, float)) / np.asarray(radii, float), axis=1)
     return wendland(np.clip((q - core) / (1 - core), 0, 1))
 

@@ -14,6 +14,8 @@ import numpy as np
 
 from pandas_nb.mesh import face_normals
 
+from .implicit import project_to_surface
+
 
 def triangle_angles(V, F):
     """(m, 3) interior angles in degrees of triangles ``F (m,3)`` of ``V (n,3)``; column k is at corner k."""
@@ -167,8 +169,6 @@ def improve_quality(V, F, sdf, iterations=8):
     Returns:
         (V, F) with the same vertex and face counts and the same topology.
     """
-    from .implicit import project_to_surface
-
     for _ in range(iterations):
         F = flip_edges(V, F)
         V = project_to_surface(sdf, tangential_relax(V, F), iterations=2)

@@ -27,6 +27,8 @@ from scipy.spatial.transform import Rotation
 from pandas_nb.dataset import Scan
 from pandas_nb.mesh import bounding_box_diagonal
 
+from .api import make_template
+
 
 def _cut_holes(V, F, rng, n_holes, radius):
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
@@ -74,8 +76,6 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     """
     if noise < 0 or holes < 0 or hole_radius <= 0 or max_angle < 0 or max_shift < 0:
         raise ValueError("noise, holes, max_angle, max_shift must be >= 0 and hole_radius > 0")
-    from .api import make_template
-
     if faces is None:
         faces = 2 * len(template.F)
     if faces == len(template.F):

@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh import MESH_SUFFIXES, load_mesh
+from .mesh import MESH_SUFFIXES, degenerate_faces, load_mesh, validate_mesh
 
 __all__ = ["FORMAT", "VERSION", "save_npz", "array_fingerprint", "Scan", "Remeshed", "Dataset",
            "save_dataset", "load_dataset"]
@@ -586,8 +586,6 @@ def _read_manifest(path, files):
 
 def _load_mesh_folder(path, val_fraction=0.1, test_fraction=0.1, split_seed=0, source_name=None, clean=False):
     """A :class:`Dataset` of a folder of meshes with shared connectivity (see :func:`load_dataset`)."""
-    from .mesh import degenerate_faces, validate_mesh
-
     val_fraction = _fraction("val_fraction", val_fraction)
     test_fraction = _fraction("test_fraction", test_fraction)
     if val_fraction + test_fraction >= 1:

@@ -31,6 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .checkpoint import pretrained
+from .mesh import as_mesh_arrays, bounding_box_diagonal
+
 __all__ = ["GALLERY_DIR", "Gallery", "gallery_names", "demo_models", "check_demo_models", "load_gallery",
            "save_gallery"]
 
@@ -76,7 +79,7 @@ class Gallery:
     @property
     def diagonal(self) -> float:
         """Bounding-box diagonal of the source."""
-        return float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+        return bounding_box_diagonal(self.V)
 
     def target(self, name: str) -> np.ndarray:
         """(n, 3) float64 vertices of target ``name``."""
@@ -100,8 +103,6 @@ def gallery_names(folder: str | os.PathLike | None = None) -> list[str]:
 def demo_models(folder: str | os.PathLike | None = None) -> list[str]:
     """Names that have a gallery in ``folder`` and a shipped checkpoint (:func:`pandas_nb.pretrained`):
     the models the demo can show, :data:`FIRST_MODELS` first, then the others by name."""
-    from .checkpoint import pretrained
-
     order = {name: i for i, name in enumerate(FIRST_MODELS)}
     names = []
     for name in sorted(gallery_names(folder), key=lambda s: (order.get(s, len(order)), s)):
@@ -196,8 +197,6 @@ def load_gallery(name: str, folder: str | os.PathLike | None = None) -> Gallery:
 
 def check_gallery(g: Gallery) -> None:
     """Raise ``ValueError`` naming the first inconsistency of a :class:`Gallery`."""
-    from .mesh import as_mesh_arrays
-
     as_mesh_arrays(g.V, g.F, f"gallery {g.name!r}")
     n, m = len(g.V), len(g.F)
     if g.labels is not None:

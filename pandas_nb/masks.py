@@ -411,13 +411,12 @@ def geodesic_ball_mask(
     radius: float,
     falloff: float = 0.0,
     profile: str = "smoothstep",
-    method: str = "heat",
+    method: str | GeodesicDistance = "heat",
     rule: str = "mean",
-    heat_t: float | None = None,
 ) -> np.ndarray:
     """Face mask of a geodesic ball around one or several vertices, with an optional soft border.
 
-    The vertex weights are :func:`falloff_weights` of :func:`geodesic_distance`; they are carried
+    The vertex weights are :func:`falloff_weights` of the geodesic distance; they are carried
     to faces with ``rule`` (:func:`vertex_to_face_mask`). With ``falloff > 0`` this is a *soft*
     mask (the paper's future work); with ``falloff = 0`` and ``rule="min"`` or ``"max"`` it is
     binary.
@@ -429,9 +428,9 @@ def geodesic_ball_mask(
         radius: geodesic radius (same units as V), > 0.
         falloff: width of the soft border, >= 0.
         profile: ``"smoothstep"``, ``"linear"`` or ``"cosine"``.
-        method: ``"heat"`` or ``"exact"`` geodesics.
+        method: ``"heat"`` or ``"exact"`` geodesics, or a :class:`GeodesicDistance` built on
+            ``(V, F)`` (another heat time step, or a factorisation to reuse for many balls).
         rule: vertex -> face rule.
-        heat_t: see :func:`geodesic_distance`.
 
     Returns:
         ``(m,) float64`` mask in ``[0, 1]``.
@@ -440,7 +439,14 @@ def geodesic_ball_mask(
         raise ValueError(f"radius must be a positive finite number, got {radius}")
     if not np.isfinite(falloff) or falloff < 0:
         raise ValueError(f"falloff must be a finite number >= 0, got {falloff}")
-    d = geodesic_distance(V, F, center, method=method, heat_t=heat_t)
+    if isinstance(method, GeodesicDistance):
+        V, F = as_mesh_arrays(V, F, "geodesic ball")
+        if method.V.shape != V.shape or not np.array_equal(method.F, F) or not np.array_equal(method.V, V):
+            raise ValueError("method is a GeodesicDistance of another mesh: build it on this (V, F)")
+        distance = method
+    else:
+        distance = GeodesicDistance(V, F, method=method)
+    d = distance(center)
     return vertex_to_face_mask(F, falloff_weights(d, radius, falloff, profile), rule=rule)
 
 

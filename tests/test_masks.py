@@ -170,6 +170,10 @@ def test_geodesic_ball_mask(sphere):
     dist = masks.geodesic_distance(V, F, 0, method="exact")
     hard = masks.geodesic_ball_mask(V, F, 0, radius=rho, method="exact", rule="min")
     np.testing.assert_array_equal(hard, np.all(dist[F] <= rho, axis=1).astype(float))
+    exact = masks.GeodesicDistance(V, F, "exact")           # a precomputed distance gives the same ball
+    np.testing.assert_array_equal(masks.geodesic_ball_mask(V, F, 0, radius=rho, method=exact, rule="min"), hard)
+    with pytest.raises(ValueError, match="another mesh"):
+        masks.geodesic_ball_mask(2 * V, F, 0, radius=rho, method=exact)
     # area of the ball against the spherical cap 2 pi R^2 (1 - cos(rho / R)): the "min" and
     # "max" rules bracket it, "mean" is within a few %
     A = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
