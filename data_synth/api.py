@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from pandas_nb import cache
+from pandas_nb import mesh as pandas_mesh
 from pandas_nb.mesh import face_normals
 
 from . import families, implicit, remesh
@@ -47,8 +48,8 @@ def default_faces(family):
 def _mesh_cache_key(family, faces, identity, quality_iterations):
     """Content key of a meshed rest surface: the meshing arguments and the source of the code that
     shapes the mesh (:func:`pandas_nb.cache.content_key`): the modules ``implicit``, ``remesh`` and
-    ``families``, and the face normals that the edge flips test (:func:`pandas_nb.mesh.face_normals`)."""
-    code = [inspect.getsource(x) for x in (implicit, remesh, families, face_normals)]
+    ``families``, and :mod:`pandas_nb.mesh`, whose face normals the edge flips test."""
+    code = [inspect.getsource(x) for x in (implicit, remesh, families, pandas_mesh)]
     source = hashlib.sha256("".join(code).encode())
     return cache.content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
                        quality_iterations=quality_iterations, source=source.hexdigest())
