@@ -9,11 +9,21 @@ True
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import os
+
 import numpy as np
 
-from . import families
-from .remesh import mesh_implicit, topology_report
+from pandas_nb import cache
+from pandas_nb import mesh as pandas_mesh
+from pandas_nb.mesh import face_normals
+
+from . import families, implicit, remesh
+from .implicit import project_to_surface
+from .remesh import mesh_implicit, min_angle_stats, topology_report
 from .skinning import distance_weights
+from .splits import check_int
 from .template import Template
 
 FAMILIES = ("hand", "body", "face")
@@ -36,27 +46,18 @@ def default_faces(family):
 
 
 def _mesh_cache_key(family, faces, identity, quality_iterations):
-    """Content key of a meshed rest surface: the meshing arguments and the source of the modules
-    that shape the mesh (:func:`pandas_nb.cache.content_key`)."""
-    import hashlib
-    import inspect
-
-    from pandas_nb.cache import content_key
-
-    from . import implicit, remesh
-
-    source = hashlib.sha256("".join(inspect.getsource(mod) for mod in (implicit, remesh, families)).encode())
-    return content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
+    """Content key of a meshed rest surface: the meshing arguments and the source of the code that
+    shapes the mesh (:func:`pandas_nb.cache.content_key`): the modules ``implicit``, ``remesh`` and
+    ``families``, and :mod:`pandas_nb.mesh`, whose face normals the edge flips test."""
+    code = [inspect.getsource(x) for x in (implicit, remesh, families, pandas_mesh)]
+    source = hashlib.sha256("".join(code).encode())
+    return cache.content_key("template", family=family, faces=faces, identity=sorted(identity.items()),
                        quality_iterations=quality_iterations, source=source.hexdigest())
 
 
 def _mesh_rest_surface(spec, faces, quality_iterations, cache_dir):
     if cache_dir is False:
         return mesh_implicit(spec.sdf, spec.lo, spec.hi, faces, spec.feature_size, quality_iterations)
-    import os
-
-    from pandas_nb import cache
-
     root = cache.default_cache_dir() if cache_dir is None else cache_dir
     key = _mesh_cache_key(spec.family, faces, spec.identity, quality_iterations)
     path = cache.entry_path(os.path.join(os.fspath(root), "data_synth"), "template", key)
@@ -97,8 +98,7 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
     spec = family_spec(family, identity)
     if faces is None:
         faces = spec.default_faces
-    if isinstance(faces, bool) or not isinstance(faces, (int, np.integer)) or faces < 4:
-        raise ValueError(f"faces must be an integer >= 4, got {faces!r}")
+    faces = check_int("faces", faces, 4)
     key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
     if use_cache and key in _CACHE:
         return _CACHE[key]
@@ -232,8 +232,6 @@ def partial_pose(template, params, parts):
 
 def template_report(template):
     """Topology summary (see :func:`data_synth.remesh.topology_report`) plus the min-angle statistics."""
-    from .remesh import min_angle_stats
-
     rep = topology_report(template.V, template.F)
     rep.update({f"min_angle_{k}": v for k, v in min_angle_stats(template.V, template.F).items()})
     return rep
@@ -256,9 +254,6 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
         :class:`Template` with the same ``F`` and vertex count; ValueError when the re-shaped
         mesh would fold (a face normal turning by more than 90 degrees).
     """
-    from .implicit import project_to_surface
-    from .remesh import _face_normals
-
     old = family_spec(template.family, template.identity)
     new = family_spec(template.family, identity)
     scale = (new.hi - new.lo) / (old.hi - old.lo)
@@ -276,8 +271,8 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
         avg = np.zeros_like(D)
         np.add.at(avg, E[:, 0], D[E[:, 1]])
         X = project_to_surface(new.sdf, X0 + 0.5 * D + 0.5 * avg / cnt, iterations=projection_iterations)
-    n0 = _face_normals(template.V, template.F)
-    n1 = _face_normals(X, template.F)
+    n0 = face_normals(template.V, template.F)
+    n1 = face_normals(X, template.F)
     if ((n0 * n1).sum(1) < 0).any():
         raise ValueError(f"identity {identity} folds the {template.family} mesh; choose values closer to 1")
     if new.region_weights is not None:

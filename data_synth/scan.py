@@ -25,7 +25,9 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial.transform import Rotation
 
 from pandas_nb.dataset import Scan
+from pandas_nb.mesh import bounding_box_diagonal
 
+from .api import make_template
 
 
 def _cut_holes(V, F, rng, n_holes, radius):
@@ -74,8 +76,6 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     """
     if noise < 0 or holes < 0 or hole_radius <= 0 or max_angle < 0 or max_shift < 0:
         raise ValueError("noise, holes, max_angle, max_shift must be >= 0 and hole_radius > 0")
-    from .api import make_template
-
     if faces is None:
         faces = 2 * len(template.F)
     if faces == len(template.F):
@@ -85,7 +85,7 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     X = template.pose(params)
     V = S.pose(params)
     F = np.array(S.F)
-    diag = float(np.linalg.norm(X.max(0) - X.min(0)))
+    diag = bounding_box_diagonal(X)
     if noise > 0:
         V = V + rng.normal(scale=noise * diag, size=V.shape)
     centres = []

@@ -44,6 +44,7 @@ __all__ = [
     "validate_masks",
     "vertex_to_face_mask",
     "mask_from_vertices",
+    "vertex_mask_from_parts",
     "mask_from_parts",
     "GeodesicDistance",
     "geodesic_distance",
@@ -187,24 +188,31 @@ def mask_from_vertices(F, n_vertices: int, vertex_ids, rule: str = "mean") -> np
     return vertex_to_face_mask(F, w, rule=rule)
 
 
-def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, rule: str = "mean") -> np.ndarray:
-    """Face mask from per-vertex part labels (e.g. ``Dataset.labels``).
+def vertex_mask_from_parts(labels, parts, part_names: Sequence[str] | None = None) -> np.ndarray:
+    """Per-vertex mask of parts: 1 on the vertices labelled with any of ``parts``, 0 elsewhere.
+
+    The one definition of a part mask in the package: :func:`mask_from_parts` carries it to faces,
+    the :class:`~pandas_nb.viz.MaskEditor` unites it with a geodesic ball, and a dataset's parts are
+    ``vertex_mask_from_parts(ds.labels, parts, ds.part_names)``.
 
     Args:
-        F: ``(m, 3) int`` faces.
-        labels: ``(n,) int`` part index per vertex.
+        labels: ``(n,) int`` part index per vertex (e.g. ``Dataset.labels``).
         parts: a part (int index or name) or a sequence of them; the mask is 1 on their union.
         part_names: names of the parts in label order (e.g. ``Dataset.part_names``); needed when
             ``parts`` holds names.
-        rule: see :func:`vertex_to_face_mask`.
 
     Returns:
-        ``(m,) float64``.
+        ``(n,) float64`` with values 0 and 1.
 
-    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
-    >>> mask_from_parts(F, np.array([0, 0, 0, 1]), "palm", part_names=["palm", "thumb"])
-    array([1.        , 0.66666667])
+    Raises:
+        ValueError: no labels (``None``), labels that are not an (n,) integer array, no part, an
+            unknown part name, or an index that no vertex carries.
+
+    >>> vertex_mask_from_parts(np.array([0, 2, 1, 2]), [2]).tolist()
+    [0.0, 1.0, 0.0, 1.0]
     """
+    if labels is None:
+        raise ValueError("labels is None: this mesh has no part labels")
     labels = np.asarray(labels)
     if labels.ndim != 1 or not np.issubdtype(labels.dtype, np.integer):
         raise ValueError(f"labels must be an (n,) integer array, got shape {labels.shape} dtype {labels.dtype}")
@@ -229,7 +237,25 @@ def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, r
             ids.append(int(p))
         else:
             raise ValueError(f"parts must be names or integer indices, got {p!r}")
-    return vertex_to_face_mask(F, np.isin(labels, ids).astype(np.float64), rule=rule)
+    return np.isin(labels, ids).astype(np.float64)
+
+
+def mask_from_parts(F, labels, parts, part_names: Sequence[str] | None = None, rule: str = "mean") -> np.ndarray:
+    """Face mask from per-vertex part labels: :func:`vertex_mask_from_parts` carried to faces.
+
+    Args:
+        F: ``(m, 3) int`` faces.
+        labels, parts, part_names: see :func:`vertex_mask_from_parts`.
+        rule: see :func:`vertex_to_face_mask`.
+
+    Returns:
+        ``(m,) float64``.
+
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> mask_from_parts(F, np.array([0, 0, 0, 1]), "palm", part_names=["palm", "thumb"])
+    array([1.        , 0.66666667])
+    """
+    return vertex_to_face_mask(F, vertex_mask_from_parts(labels, parts, part_names), rule=rule)
 
 
 # --------------------------------------------------------------------------- geodesics
@@ -385,13 +411,12 @@ def geodesic_ball_mask(
     radius: float,
     falloff: float = 0.0,
     profile: str = "smoothstep",
-    method: str = "heat",
+    method: str | GeodesicDistance = "heat",
     rule: str = "mean",
-    heat_t: float | None = None,
 ) -> np.ndarray:
     """Face mask of a geodesic ball around one or several vertices, with an optional soft border.
 
-    The vertex weights are :func:`falloff_weights` of :func:`geodesic_distance`; they are carried
+    The vertex weights are :func:`falloff_weights` of the geodesic distance; they are carried
     to faces with ``rule`` (:func:`vertex_to_face_mask`). With ``falloff > 0`` this is a *soft*
     mask (the paper's future work); with ``falloff = 0`` and ``rule="min"`` or ``"max"`` it is
     binary.
@@ -403,9 +428,9 @@ def geodesic_ball_mask(
         radius: geodesic radius (same units as V), > 0.
         falloff: width of the soft border, >= 0.
         profile: ``"smoothstep"``, ``"linear"`` or ``"cosine"``.
-        method: ``"heat"`` or ``"exact"`` geodesics.
+        method: ``"heat"`` or ``"exact"`` geodesics, or a :class:`GeodesicDistance` built on
+            ``(V, F)`` (another heat time step, or a factorisation to reuse for many balls).
         rule: vertex -> face rule.
-        heat_t: see :func:`geodesic_distance`.
 
     Returns:
         ``(m,) float64`` mask in ``[0, 1]``.
@@ -414,7 +439,14 @@ def geodesic_ball_mask(
         raise ValueError(f"radius must be a positive finite number, got {radius}")
     if not np.isfinite(falloff) or falloff < 0:
         raise ValueError(f"falloff must be a finite number >= 0, got {falloff}")
-    d = geodesic_distance(V, F, center, method=method, heat_t=heat_t)
+    if isinstance(method, GeodesicDistance):
+        V, F = as_mesh_arrays(V, F, "geodesic ball")
+        if method.V.shape != V.shape or not np.array_equal(method.F, F) or not np.array_equal(method.V, V):
+            raise ValueError("method is a GeodesicDistance of another mesh: build it on this (V, F)")
+        distance = method
+    else:
+        distance = GeodesicDistance(V, F, method=method)
+    d = distance(center)
     return vertex_to_face_mask(F, falloff_weights(d, radius, falloff, profile), rule=rule)
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pandas_nb import masks
-from pandas_nb.viz import (CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, part_mask, pca,
-                           plot, plot_row, render, render_row)
+from pandas_nb.masks import vertex_mask_from_parts
+from pandas_nb.viz import CodeExplorer, InterpolationPlayer, MaskEditor, PoseMixer, pca, plot, plot_row, render, render_row
 from pandas_nb.viz.camera import fit_camera, project
 from pandas_nb.viz.colors import resolve_colors, scalars_to_rgb
 
@@ -133,13 +133,13 @@ def test_linked_cameras_share_camera(sphere):
 # ---------------------------------------------------------------------------- masks
 def test_part_mask():
     labels = np.array([0, 0, 1, 2, 1])
-    assert part_mask(labels, [1]).tolist() == [0, 0, 1, 0, 1]
-    assert part_mask(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
+    assert vertex_mask_from_parts(labels, [1]).tolist() == [0, 0, 1, 0, 1]
+    assert vertex_mask_from_parts(labels, [0, 2]).tolist() == [1, 1, 0, 1, 0]
     F = np.array([[0, 1, 2], [2, 3, 4]])
-    assert np.allclose(masks.vertex_to_face_mask(F, part_mask(labels, [1])),
+    assert np.allclose(masks.vertex_to_face_mask(F, vertex_mask_from_parts(labels, [1])),
                        masks.mask_from_parts(F, labels, [1]))
     with pytest.raises(ValueError, match="integer"):
-        part_mask(labels.astype(float), [1])
+        vertex_mask_from_parts(labels.astype(float), [1])
 
 
 def test_mask_editor_maths_and_save(tmp_path, sphere):
@@ -528,3 +528,22 @@ def test_saved_pictures_of_widgets_are_titled(sphere, monkeypatch):
     PoseMixer(V, F, lambda a: V, regions=["top"], targets=["big"])._repr_mimebundle_()
     CodeExplorer(V, F, lambda z: V, np.zeros(2), np.eye(2), np.ones(2), title="PC walk")._repr_mimebundle_()
     assert seen == [["painted mask (red: M = 1)"], ["mixed pose"], ["PC walk"]]
+
+
+def test_options_as_keywords_or_groups(sphere):
+    from pandas_nb.viz.options import CameraOptions, Panel, Shading
+
+    V, F = sphere()
+    v = plot(V, F, shading=Shading(wireframe=True), panel=Panel(width=200, height=100, title="t"))
+    assert v.wire.visible and v.renderer.width == 200 and v.renderer.height == 100 and v.title == "t"
+    assert not plot(V, F, shading=Shading(wireframe=True), wireframe=False).wire.visible   # a keyword overrides
+    a = plot(V, F, elev=40.0, azim=-20.0)
+    b = plot(V, F, view=CameraOptions(elev=40.0, azim=-20.0))
+    assert np.allclose(a.camera.position, b.camera.position) and a.view.elev == 40.0
+    assert render(V, F, elev=40.0, size=(2, 2), dpi=40) == render(V, F, view=CameraOptions(elev=40.0), size=(2, 2), dpi=40)
+    with pytest.raises(TypeError, match="wirefram"):
+        plot(V, F, wirefram=True)
+    with pytest.raises(TypeError, match="shading must be a Shading"):
+        plot(V, F, shading={"wireframe": True})
+    with pytest.raises(TypeError, match="width"):
+        render(V, F, width=300)              # a widget option is no option of a picture
