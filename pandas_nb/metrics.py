@@ -16,7 +16,9 @@ Every metric states its units and how it treats translation.
   degrees: a crease, such as the seam of a binary mask, shows as a large value), on the edges of
   :func:`pandas_nb.mesh.edges_of` and :func:`interior_edges`.
 * **Locality** of an edit: :func:`locality`, displacement outside a region over displacement
-  inside it (unitless); translation counts (it is measured as the method placed the result).
+  inside it (unitless); :func:`displacement_outside`, how far the vertices outside a per-face mask
+  moved, over the source's bounding-box diagonal. Translation counts in both (they are measured
+  as the method placed the result).
 * **Connectivity-free** distances between surfaces: :func:`chamfer`, :func:`hausdorff` (units of
   the coordinates; no alignment). Points are sampled uniformly by area (:func:`sample_surface`)
   or taken from a :class:`SurfaceSampling`, a fixed set of barycentric samples on one
@@ -36,6 +38,7 @@ import igl
 import numpy as np
 
 from .mesh import as_face_array, as_mesh_arrays, bounding_box_diagonal, edges_of, face_areas, face_normals
+from .poisson import untouched_vertices
 
 __all__ = [
     "mse",
@@ -50,6 +53,7 @@ __all__ = [
     "dihedral_angles",
     "dihedral_angle_changes",
     "locality",
+    "displacement_outside",
     "sample_surface",
     "SurfaceSampling",
     "point_to_surface",
@@ -246,6 +250,41 @@ def locality(X, V_S, inside) -> float:
     if moved == 0:
         raise ValueError("locality: nothing inside the region moved, the ratio is undefined")
     return float(d[~inside].mean() / moved)
+
+
+def displacement_outside(X, V, F, mask_faces) -> dict:
+    """How far the vertices outside a mask moved, relative to the source's bounding-box diagonal.
+
+    A vertex is outside when none of its faces has a non-zero mask value (the vertices the model
+    leaves untouched, :func:`pandas_nb.poisson.untouched_vertices`); the others are inside.
+
+    Args:
+        X: (n, 3) deformed vertices, placed where the method put them (translation counts).
+        V: (n, 3) source vertices; F: (m, 3) faces.
+        mask_faces: (m,) per-face mask in [0, 1].
+
+    Returns:
+        dict with ``n_outside`` (int), ``mean_outside`` and ``max_outside`` (``||X_i - V_i|| / diag``
+        over the outside vertices, NaN when there is none), ``mean_inside`` (NaN when none).
+
+    >>> V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> X = V + [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, np.sqrt(2)]]
+    >>> d = displacement_outside(X, V, F, np.array([0.0, 1.0]))
+    >>> d["n_outside"], round(d["mean_outside"], 6), round(d["mean_inside"], 6)
+    (1, 0.0, 0.333333)
+    """
+    X, V = _pair(X, V)
+    F = np.asarray(F, dtype=np.int64)
+    mask_faces = np.asarray(mask_faces, dtype=np.float64)
+    if mask_faces.shape != (len(F),):
+        raise ValueError(f"displacement_outside: mask_faces must have shape ({len(F)},), got {mask_faces.shape}")
+    d = np.linalg.norm(X - V, axis=1) / bounding_box_diagonal(V)
+    outside = untouched_vertices(F, mask_faces > 0, len(V))
+    return {"n_outside": int(outside.sum()),
+            "mean_outside": float(d[outside].mean()) if outside.any() else float("nan"),
+            "max_outside": float(d[outside].max()) if outside.any() else float("nan"),
+            "mean_inside": float(d[~outside].mean()) if (~outside).any() else float("nan")}
 
 
 def sample_surface(V, F, n: int, seed: int = 0) -> np.ndarray:

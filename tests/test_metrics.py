@@ -7,6 +7,7 @@ from pandas_nb.metrics import (
     chamfer,
     dihedral_angle_changes,
     dihedral_angles,
+    displacement_outside,
     edge_length_changes,
     edge_length_distortion,
     hausdorff,
@@ -158,6 +159,31 @@ def test_locality_against_a_hand_computation():
         locality(X, V, np.ones(4, bool))
     with pytest.raises(ValueError, match="nothing inside"):
         locality(V, V, inside)
+
+
+def test_displacement_outside_against_a_hand_computation():
+    rng = np.random.default_rng(0)
+    V, F = icosphere(2)
+    V = V * [2.0, 1.0, 0.5]
+    X = V + 0.01 * rng.standard_normal(V.shape)
+    mask = np.where(V[F, 0].mean(1) > 0.8, rng.uniform(0.1, 1.0, len(F)), 0.0)
+    d = displacement_outside(X, V, F, mask)
+    # by hand: a vertex is outside when no face that contains it has a non-zero mask value
+    outside = [i for i in range(len(V)) if all(mask[j] == 0 for j in range(len(F)) if i in F[j])]
+    diag = np.sqrt(sum((V[:, k].max() - V[:, k].min()) ** 2 for k in range(3)))
+    moved = [np.sqrt(sum((X[i, k] - V[i, k]) ** 2 for k in range(3))) / diag for i in range(len(V))]
+    assert d["n_outside"] == len(outside) and 0 < len(outside) < len(V)
+    assert d["mean_outside"] == pytest.approx(np.mean([moved[i] for i in outside]), rel=1e-12)
+    assert d["max_outside"] == pytest.approx(max(moved[i] for i in outside), rel=1e-12)
+    inside = sorted(set(range(len(V))) - set(outside))
+    assert d["mean_inside"] == pytest.approx(np.mean([moved[i] for i in inside]), rel=1e-12)
+    # the locality of the same edit is the ratio of the two means
+    assert locality(X, V, np.isin(np.arange(len(V)), inside)) == pytest.approx(
+        d["mean_outside"] / d["mean_inside"], rel=1e-12)
+    full = displacement_outside(X, V, F, np.ones(len(F)))
+    assert full["n_outside"] == 0 and np.isnan(full["mean_outside"])
+    with pytest.raises(ValueError, match="mask_faces"):
+        displacement_outside(X, V, F, np.ones(len(F) + 1))
 
 
 def test_shared_sampling_is_the_same_points_on_every_method():
