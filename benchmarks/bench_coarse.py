@@ -10,7 +10,7 @@ step is the ``cpu-fast`` preset, ``batch`` targets of one source, forward and ba
 :func:`pandas_nb.train.train` runs it. ``prepare`` is :meth:`PaNDaS.prepare` of one mesh without
 the disk cache (eigenbasis and DiffusionNet operators). The last columns give the ratios to the
 hand, whose recipe measured 5.18 steps/s with two processes on two cores
-(``pandas_nb/checkpoints/metrics.json``); ``expected steps/s`` scales that number by the ratio.
+(``docs/metrics.json``); ``expected steps/s`` scales that number by the ratio.
 
 The second table takes ``--poses`` random poses of the ICT dataset's kind (``data_synth.ict``,
 seed 1) and reports, per coarse face count, the RMS/diag error of a pose whose displacement is
@@ -32,6 +32,7 @@ from pandas_nb.config import PaNDaSConfig
 from pandas_nb.data import load_ict_face
 from pandas_nb.losses import pandas_loss
 from pandas_nb.mesh import bounding_box_diagonal
+from pandas_nb.metrics import rms_over_diag
 from pandas_nb.nn.model import PaNDaS
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.resolution import coarse_map
@@ -62,10 +63,6 @@ def step_seconds(V0, F, poses, steps: int, batch: int) -> tuple[float, float]:
         opt.step()
         times.append(time.process_time() - t)
     return float(np.median(times[1:])), t_prepare
-
-
-def rms_over_diag(X, T) -> float:
-    return float(np.sqrt(((X - T) ** 2).sum(1).mean()) / bounding_box_diagonal(T))
 
 
 def decimation_loss(face, faces, n_poses: int) -> None:

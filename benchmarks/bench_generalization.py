@@ -140,7 +140,7 @@ def scans(run, ds):
     for sc in ds.scans:
         truth = ds.V[sc.pose_index]
         src = (ds.V[ds.source_of[sc.pose_index]], ds.F)  # the pose's own identity
-        diag = float(np.linalg.norm(truth.max(0) - truth.min(0)))
+        diag = bounding_box_diagonal(truth)
         rows["registered"] += run.errors(src, [(truth, ds.F)], [truth])
         clean, _ = run.reconstruct(src, (sc.aligned(), sc.F))
         rows["scan_in_dataset_frame"].append(rms_over_diag(clean, truth, align="centroid"))

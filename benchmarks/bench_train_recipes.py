@@ -46,7 +46,9 @@ import torch
 from pandas_nb.checkpoint import load_checkpoint
 from pandas_nb.config import PaNDaSConfig, TrainConfig
 from pandas_nb.dataset import load_dataset
-from pandas_nb.train import evaluate_reconstruction, train
+from pandas_nb.evaluate import evaluate_reconstruction
+from pandas_nb.metrics import rms_over_diag
+from pandas_nb.train import train
 
 #: name -> (identities K, poses per identity P, TrainConfig overrides)
 VARIANTS = {
@@ -70,10 +72,6 @@ def _subset(ds, K, P):
     sp["train"] = sorted(keep)
     for name in ("val", "test"):
         sp[name] = [i for i in sp[name] if ii[i] < K]
-
-
-def _rms(X, T):
-    return float(np.sqrt(((X - T) ** 2).sum(1).mean()) / np.linalg.norm(T.max(0) - T.min(0)))
 
 
 @torch.no_grad()
@@ -103,18 +101,18 @@ def score(model, ds, K: int, per_identity: int = 4) -> dict:
             rest = [r for r in rows if R.source_row[r] == r][0]
             S, Sg = model.prepare(R.V[rest], R.F), model.prepare(ds.V[R.pose_index[rest]], ds.F)
             for r in [r for r in rows if r != rest][:per_identity]:
-                er.append(_rms(_decode(model, S, model.prepare(R.V[r], R.F), R.V[r].mean(0)), R.V[r]))
+                er.append(rms_over_diag(_decode(model, S, model.prepare(R.V[r], R.F), R.V[r].mean(0)), R.V[r]))
                 Tg = ds.V[R.pose_index[r]]
-                eg.append(_rms(_decode(model, Sg, model.prepare(Tg, ds.F), Tg.mean(0)), Tg))
+                eg.append(rms_over_diag(_decode(model, Sg, model.prepare(Tg, ds.F), Tg.mean(0)), Tg))
         out[f"remesh{c}"], out[f"remesh{c}/reg"] = float(np.mean(er)), float(np.mean(er) / np.mean(eg))
     es, eraw, eg = [], [], []
     for k in idents:
         S = model.prepare(ds.V[ds.sources[k]], ds.F)
         for sc in ds.scans_of(k)[:per_identity]:
             T = ds.V[sc.pose_index]
-            es.append(_rms(_decode(model, S, model.prepare(sc.aligned(), sc.F), T.mean(0)), T))
-            eraw.append(_rms(_decode(model, S, model.prepare(sc.V, sc.F), T.mean(0)), T))
-            eg.append(_rms(_decode(model, S, model.prepare(T, ds.F), T.mean(0)), T))
+            es.append(rms_over_diag(_decode(model, S, model.prepare(sc.aligned(), sc.F), T.mean(0)), T))
+            eraw.append(rms_over_diag(_decode(model, S, model.prepare(sc.V, sc.F), T.mean(0)), T))
+            eg.append(rms_over_diag(_decode(model, S, model.prepare(T, ds.F), T.mean(0)), T))
     if es:
         out.update(scan=float(np.mean(es)), scan_raw=float(np.mean(eraw)), scan_registered=float(np.mean(eg)),
                    **{"scan/reg": float(np.mean(es) / np.mean(eg))})

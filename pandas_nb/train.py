@@ -1,16 +1,26 @@
-r"""Training PaNDaS: the loop, validation, distributed data parallel, the ``train`` CLI.
+r"""Training PaNDaS: the loop and its parts, the ``train`` CLI.
 
 One step draws one source and ``batch_size`` targets of it from the train split (all share the
 source's connectivity, so they share its Poisson factorisation and local features ``u``),
 reconstructs every target from its code and minimises :func:`pandas_nb.losses.pandas_loss`.
 A dataset with several sources (identities, ``Dataset.source_of``) has one group of targets per
 source, each with its own :class:`~pandas_nb.nn.model.MeshContext`; a step picks a group with
-probability proportional to its number of training targets. Optional groups and encodings on
-other triangulations come from the dataset's ``remeshed/`` variants (:mod:`pandas_nb.augment`,
-:attr:`TrainConfig.remeshed_sources` and :attr:`TrainConfig.augment_faces`).
+probability proportional to its number of training targets (:mod:`pandas_nb.sampler`). Optional
+groups and encodings on other triangulations come from the dataset's ``remeshed/`` variants
+(:mod:`pandas_nb.augment`, :attr:`TrainConfig.remeshed_sources` and :attr:`TrainConfig.augment_faces`).
 The Poisson solve gets each target's component means, so translation is given, not learned
 (:mod:`pandas_nb.losses`). Operators of every mesh are precomputed once (and cached on disk by
 :mod:`pandas_nb.operators`; under DDP the ranks share that work).
+
+A model whose ``config.encode_faces`` is below the source's face count trains on the dataset
+carried to that coarse resolution (:func:`pandas_nb.coarse.at_encoder_resolution`, the first step
+of :func:`train`) and is applied on the full mesh; its metrics add ``"full_resolution"``, the test
+poses decoded on the full mesh (:func:`pandas_nb.evaluate.evaluate_full_resolution`).
+
+The parts of :func:`train`, each usable alone: :func:`start_run` (a fresh model or the state of a
+checkpoint), :func:`train_step` (one optimiser step, returns its :class:`StepLog`),
+:func:`log_step` (the curves), :func:`validate` (the validation scores,
+:func:`pandas_nb.evaluate.evaluate_reconstruction`) and :func:`save_run`.
 
 Validation and the final metrics decode every pose from its own source and report the error per
 identity (``"per_identity"``); ``metrics["test_identities"]`` scores the identities that the
@@ -22,10 +32,11 @@ on rank ``r`` are drawn from a generator seeded by ``(seed, r, t)``, so a resume
 an uninterrupted one would have, and the same seed and data give the same weights on CPU. A
 single-source dataset draws exactly what it drew before several sources existed.
 
-Distributed: run the same command under ``torchrun --nproc_per_node N``; each process draws its
-own targets, gradients are averaged by ``DistributedDataParallel`` (gloo on CPU, nccl on CUDA), and
-rank 0 validates, shows progress and writes checkpoints; at the end the replicas are compared
-(``metrics["replica_max_abs_diff"]``, 0 when DDP kept them equal).
+Distributed (:mod:`pandas_nb.distributed`): run the same command under ``torchrun
+--nproc_per_node N``; each process draws its own targets, gradients are averaged by
+``DistributedDataParallel`` (gloo on CPU, nccl on CUDA), and rank 0 validates, shows progress and
+writes checkpoints; at the end the replicas are compared (``metrics["replica_max_abs_diff"]``, 0
+when DDP kept them equal).
 
 Threads: on a CPU shared with other work, two OpenMP threads per process can be several times
 slower than one (threads spin-wait for each other); use ``--threads 1`` and, for two cores,
@@ -44,26 +55,35 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
-import torch.distributed as dist
 import torch.nn as nn
 
+from . import distributed
 from .checkpoint import (CHECKPOINT_FORMAT, build_model, config_kind, load_checkpoint, model_from_checkpoint,
                          read_checkpoint, save_checkpoint)
+from .coarse import at_encoder_resolution, encoder_resolution
 from .config import PRESETS, PaNDaSConfig, TrainConfig
+from .evaluate import sheets
 from .losses import pandas_loss
 from .mesh import bounding_box_diagonal
 from .nn.model import PaNDaS
+from .sampler import ContextBank, identity_of_source, spread, step_generator
 
 __all__ = [
     "TrainConfig",
     "TrainResult",
+    "Run",
+    "StepLog",
+    "start_run",
+    "train_step",
+    "log_step",
+    "validate",
+    "save_run",
     "train",
-    "evaluate_reconstruction",
     "save_checkpoint",
     "read_checkpoint",
     "load_checkpoint",
@@ -71,6 +91,7 @@ __all__ = [
     "report",
     "CHECKPOINT_FORMAT",
 ]
+
 
 @dataclass
 class TrainResult:
@@ -80,6 +101,57 @@ class TrainResult:
     metrics: dict
     curves: dict
     checkpoint: Path | None
+
+
+def _fresh_curves() -> dict:
+    return {"step": [], "loss": [], "mse": [], "normal": [], "jacobian": [], "lr": [], "val_step": [],
+            "val_rms_over_diag": []}
+
+
+@dataclass
+class Run:
+    """A training run between its parts: the model and its optimiser, the step it starts from, the
+    curves and metrics so far, the training seconds of earlier sessions (a resumed run) and the
+    clocks of this one.
+
+    Attributes:
+        model: the model (train mode); optimizer: its AdamW.
+        start: the first step of this session; fresh_optimizer: a resumed checkpoint held no
+            optimiser state.
+        curves: ``step``, ``loss``, ``mse``, ``normal``, ``jacobian``, ``lr`` per step and
+            ``val_step``, ``val_rms_over_diag`` per validation; metrics: what the checkpoint stores.
+        seconds_before: training seconds of earlier sessions; t0: when this session's clock
+            started; loop_start: when its step loop started (the time budget's clock).
+        val_rms: the last validation's RMS/diag mean (NaN before the first).
+    """
+
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    start: int = 0
+    fresh_optimizer: bool = False
+    curves: dict = field(default_factory=_fresh_curves)
+    metrics: dict = field(default_factory=dict)
+    seconds_before: float = 0.0
+    t0: float = field(default_factory=time.perf_counter)
+    loop_start: float = field(default_factory=time.perf_counter)
+    val_rms: float = float("nan")
+
+    def seconds(self) -> float:
+        """Training seconds so far, earlier sessions included."""
+        return self.seconds_before + time.perf_counter() - self.t0
+
+
+@dataclass
+class StepLog:
+    """What one step measured (averaged over the processes): the loss and its parts, the learning
+    rate, and the fraction of the time budget spent (0 without one)."""
+
+    loss: float
+    mse: float
+    normal: float
+    jacobian: float
+    lr: float
+    budget_used: float
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -96,13 +168,6 @@ def _as_dataset(data):
     return data
 
 
-def _dist() -> tuple[int, int]:
-    """(rank, world_size) of the default process group, (0, 1) when not distributed."""
-    if dist.is_available() and dist.is_initialized():
-        return dist.get_rank(), dist.get_world_size()
-    return 0, 1
-
-
 def _split(ds, name: str) -> np.ndarray:
     try:
         idx = np.asarray(ds.split(name), dtype=np.int64)
@@ -111,39 +176,10 @@ def _split(ds, name: str) -> np.ndarray:
     return idx
 
 
-def _step_generator(seed: int, rank: int, step: int) -> torch.Generator:
-    g = torch.Generator()
-    g.manual_seed((seed * 1_000_003 + rank * 7_919 + step * 104_729) % (2**63 - 1))
-    return g
-
-
-def _sources_of(ds) -> np.ndarray:
-    """(N,) int64 index of every shape's source (``Dataset.source_of``: all ``source_index`` for a
-    single-source dataset)."""
-    return np.asarray(ds.source_of, np.int64)
-
-
-def _identity_of_source(ds) -> dict:
-    """source index -> identity number (its position in ``ds.sources``)."""
-    return {int(s): i for i, s in enumerate(ds.sources)}
-
-
-def _spread(indices, identity, cap: int) -> list[int]:
-    """At most ``cap`` of ``indices``, taken in turn from each identity (the first ones of each), in
-    the order of ``indices``: with one identity, the first ``cap``."""
-    indices = [int(i) for i in indices]
-    if len(indices) <= cap:
-        return indices
-    queues: dict = {}
-    for i in indices:
-        queues.setdefault(identity[i], []).append(i)
-    chosen, depth = set(), 0
-    while len(chosen) < cap:
-        for q in queues.values():
-            if depth < len(q) and len(chosen) < cap:
-                chosen.add(q[depth])
-        depth += 1
-    return [i for i in indices if i in chosen]
+def _held_out(ds, name: str) -> np.ndarray:
+    """Split ``name`` without the sources (a rest pose decoded from itself is exact by construction)."""
+    sources = set(np.asarray(ds.source_of, np.int64).tolist())
+    return np.array([i for i in _split(ds, name) if int(i) not in sources], np.int64)
 
 
 def _codes_of(model, ctxs) -> torch.Tensor:
@@ -188,215 +224,150 @@ class _ReconstructionLoss(nn.Module):
                            cfg.lambda_j, J_target, ctx_S.face_normals)
 
 
-@dataclass
-class _Group:
-    """One training source and the targets decoded from it (keys into :attr:`_Bank.ctx`)."""
-
-    name: str
-    identity: int
-    source: object
-    keys: np.ndarray
-    source_index: int = -1  # the source's dataset index (-1: a remeshed source)
+# -------------------------------------------------------------------------------- the parts
 
 
-def _prepare_shared(model, meshes, cache_dir, rank: int, world: int, progress: bool, desc: str) -> list:
-    """Mesh contexts of ``meshes`` (list of (V, F)). Under DDP with a disk cache each rank first
-    computes its share of the operators (filling the cache), then every rank reads them all."""
-    from tqdm.auto import tqdm
-
-    if world > 1 and cache_dir is not False:
-        for V, F in tqdm(meshes[rank::world], desc=desc, disable=not progress, leave=False):
-            model.prepare(V, F, cache_dir=cache_dir)
-        dist.barrier()
-        return [model.prepare(V, F, cache_dir=cache_dir) for V, F in meshes]
-    return [model.prepare(V, F, cache_dir=cache_dir)
-            for V, F in tqdm(meshes, desc=desc, disable=not progress, leave=False)]
-
-
-class _Bank:
-    """Mesh contexts of the dataset's poses, prepared once, grouped by source.
-
-    Registered shapes are keyed by their dataset index; targets carried onto a remeshed source
-    (:attr:`TrainConfig.remeshed_sources`) get keys from ``len(ds.V)`` on. ``enc[key]`` lists the
-    scan-like encodings of a target (:attr:`TrainConfig.augment_faces`)."""
-
-    def __init__(self, model, ds, indices, progress: bool, cache_dir=None, tc: TrainConfig | None = None,
-                 rank: int = 0, world: int = 1):
-        self.model, self.ds = model, ds
-        indices = [int(i) for i in dict.fromkeys(int(i) for i in indices)]
-        source_of, ident = _sources_of(ds), _identity_of_source(ds)
-        sources = list(dict.fromkeys(int(source_of[i]) for i in indices))
-        keys = sources + [i for i in indices if i not in set(sources)]
-        ctxs = _prepare_shared(model, [(ds.V[i], ds.F) for i in keys], cache_dir, rank, world, progress, "operators")
-        self.ctx = dict(zip(keys, ctxs))
-        self.groups = [
-            _Group(f"identity {ident.get(s, s)}", ident.get(s, s), self.ctx[s],
-                   np.array([i for i in indices if source_of[i] == s], np.int64), s)
-            for s in sources]
-        self.enc: dict = {}
-        self._jac: dict = {}
-        self._source_of_key = {int(k): g.source for g in self.groups for k in g.keys}
-        if tc is not None and (tc.remeshed_sources or (tc.augment_faces and tc.augment_fraction > 0)):
-            self._add_variants(tc, cache_dir, rank, world, progress)
-
-    def _variant(self, s: int, faces: int, holes: int = 0, hole_radius: float = 0.04, noise: float = 0.0):
-        """The :class:`~pandas_nb.augment.Triangulation` of source ``s`` from ``remeshed/faces_<faces>``."""
-        from .augment import Triangulation
-
-        rem = getattr(self.ds, "remeshed", None) or {}
-        if faces not in rem:
-            raise ValueError(f"train: the dataset has no remeshed variant with {faces} faces "
-                             f"(available: {sorted(rem)}; make one with data_synth make --remeshed-faces)")
-        R = rem[faces]
-        rows = np.flatnonzero(R.pose_index == s)
-        if len(rows) == 0:
-            raise ValueError(f"train: remeshed/faces_{faces} has no row for the rest pose {s}")
-        return Triangulation.from_mesh(self.ds.V[s], self.ds.F, R.V[rows[0]], R.F, holes=holes,
-                                       hole_radius=hole_radius, noise=noise, name=f"{faces} faces")
-
-    def _add_variants(self, tc: TrainConfig, cache_dir, rank: int, world: int, progress: bool):
-        ds, N = self.ds, len(self.ds.V)
-        registered = list(self.groups)
-        meshes, plan = [], []  # plan: (kind, group or key, key) per mesh, in order
-        next_key = N
-        for g in registered:
-            s = g.source_index
-            poses = [int(k) for k in g.keys if int(k) != s]
-            for c in tc.remeshed_sources:
-                T = self._variant(s, c)
-                chosen = poses[: tc.remeshed_poses]
-                meshes.append(T.pose(ds.V[s], ds.F))
-                plan.append(("source", (g, c), None))
-                for i in chosen:
-                    meshes.append(T.pose(ds.V[i], ds.F))
-                    plan.append(("target", (g, c), next_key))
-                    next_key += 1
-            if tc.augment_fraction > 0:
-                for v, c in enumerate(tc.augment_faces):
-                    T = self._variant(s, c, tc.augment_holes, tc.augment_hole_radius, tc.augment_noise)
-                    for i in poses[: tc.augment_poses]:
-                        meshes.append(T.pose(ds.V[i], ds.F, seed=[tc.seed, i, v]))
-                        plan.append(("encoding", None, i))
-        ctxs = _prepare_shared(self.model, meshes, cache_dir, rank, world, progress, "remeshed operators")
-        new_groups: dict = {}
-        for (kind, where, key), ctx in zip(plan, ctxs):
-            if kind == "source":
-                g, c = where
-                new_groups[(g.name, c)] = _Group(f"{g.name} at {c} faces", g.identity, ctx, [])
-            elif kind == "target":
-                g, c = where
-                grp = new_groups[(g.name, c)]
-                grp.keys.append(key)
-                self.ctx[key] = ctx
-                self._source_of_key[key] = grp.source
-            else:
-                self.enc.setdefault(key, []).append(ctx)
-        for grp in new_groups.values():
-            grp.keys = np.array(grp.keys, np.int64)
-            if len(grp.keys):
-                self.groups.append(grp)
-
-    @property
-    def n_targets(self) -> int:
-        return int(sum(len(g.keys) for g in self.groups))
-
-    def draw(self, g: torch.Generator, batch_size: int, augment_fraction: float = 0.0):
-        """The group and target keys of one step, drawn from ``g``; with one group exactly the draws
-        of a single-source run. A group is chosen with probability proportional to its number of
-        targets; then ``batch_size`` distinct targets of it (with replacement when it has fewer).
-        Returns ``(group, keys, encodings)``; ``encodings`` is None or one entry per key (None: the
-        target itself)."""
-        grp = self.groups[0]
-        if len(self.groups) > 1:
-            k = int(torch.randint(self.n_targets, (1,), generator=g))
-            sizes = np.cumsum([len(x.keys) for x in self.groups])
-            grp = self.groups[int(np.searchsorted(sizes, k, side="right"))]
-        idx = grp.keys
-        if batch_size <= len(idx):
-            pick = idx[torch.randperm(len(idx), generator=g)[:batch_size].numpy()]
-        else:
-            pick = idx[torch.randint(len(idx), (batch_size,), generator=g).numpy()]
-        enc = None
-        if augment_fraction > 0 and self.enc:
-            u = torch.rand(len(pick), generator=g).tolist()
-            v = torch.randint(1 << 30, (len(pick),), generator=g).tolist()
-            enc = [self.enc[int(i)][v[b] % len(self.enc[int(i)])] if int(i) in self.enc and u[b] < augment_fraction
-                   else None for b, i in enumerate(pick)]
-            if all(e is None for e in enc):
-                enc = None
-        return grp, pick, enc
-
-    def jacobians(self, i: int) -> torch.Tensor:
-        """(m, 3, 3) exact Jacobians of the map source -> target ``i`` (model dtype), computed once."""
-        if i not in self._jac:
-            S = self._source_of_key[i]
-            J = S.solver.jacobians(self.ctx[i].V)
-            self._jac[i] = torch.as_tensor(J, dtype=S.face_areas.dtype, device=S.verts.device)
-        return self._jac[i]
-
-    def batch(self, source, idx, with_jacobians: bool = False):
-        ctxs = [self.ctx[int(i)] for i in idx]
-        targets = torch.stack([c.verts for c in ctxs])
-        normals = torch.stack([c.face_normals for c in ctxs])
-        centroids = source.component_centroids(targets)
-        J = torch.stack([self.jacobians(int(i)) for i in idx]) if with_jacobians else None
-        return ctxs, targets, centroids, normals, J
+def _model_config(ds, model_config, tc: TrainConfig, checkpoint):
+    """The architecture to train: the checkpoint's when resuming (a ``model_config`` given too must
+    match it), else ``model_config`` (default ``PaNDaSConfig.preset("cpu-fast")``)."""
+    if checkpoint is None:
+        return PaNDaSConfig.preset("cpu-fast") if model_config is None else model_config
+    fp = checkpoint["data"].get("fingerprint")
+    if fp != ds.fingerprint:
+        raise ValueError(f"resume: {checkpoint['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
+    given = model_config
+    if given is not None and tc.normalize_scale:  # the stored config has the data's scale filled in
+        given = dataclasses.replace(given, coord_scale=checkpoint["model_config"].coord_scale)
+    if given is not None and given != checkpoint["model_config"]:
+        raise ValueError(f"resume: model config differs from the checkpoint's ({checkpoint['model_config']})")
+    return checkpoint["model_config"]
 
 
-def _scores(rms: np.ndarray, sq: np.ndarray) -> dict:
-    return {"n": int(len(rms)), "rms_over_diag_mean": float(rms.mean()), "rms_over_diag_median": float(np.median(rms)),
-            "rms_over_diag_max": float(rms.max()), "mse": float(sq.mean())}
+def start_run(ds, model_config, train_config: TrainConfig, checkpoint: dict | None = None,
+              device: torch.device | None = None) -> Run:
+    """Start a run, or resume one: the model, its optimiser and what the run has recorded so far.
 
+    Args:
+        ds: the dataset the run trains on (at the model's training resolution).
+        model_config: the architecture of a fresh run (its ``coord_scale`` is set to the diagonal of
+            ``ds``'s source when ``train_config.normalize_scale``); ignored when resuming.
+        train_config: :class:`TrainConfig` (``seed``: the weights' initialisation; ``lr`` and
+            ``weight_decay``: the optimiser).
+        checkpoint: a :func:`~pandas_nb.checkpoint.read_checkpoint` dict to resume from: its
+            weights, step, curves, metrics and optimiser state (a fresh AdamW when it has none,
+            ``metrics["resumed_fresh_optimizer"]``).
+        device: where the model goes (default CPU).
 
-@torch.no_grad()
-def evaluate_reconstruction(model, data, indices, batch_size: int = 8, progress: bool = False,
-                            cache_dir=None) -> dict:
-    """Holistic reconstruction of ``data``'s poses ``indices`` from their codes.
-
-    Each pose T is encoded, decoded from its own source (its identity's rest pose,
-    ``data.source_of``; the dataset's source when it has one) with T's component means
-    (translation given), and compared with T. Returns ``{"n", "rms_over_diag_mean",
-    "rms_over_diag_median", "rms_over_diag_max", "mse"}`` (RMS vertex error over T's bounding-box
-    diagonal; mse: the mean over vertices of the squared distance, raw units), and ``"per_identity"`` (identity number as a string ->
-    the same scores) when the poses belong to several identities; an empty ``indices`` gives
-    ``{"n": 0}``.
+    Raises:
+        ValueError: scan-like encodings asked for a model without a global code.
     """
-    ds = _as_dataset(data)
-    indices = [int(i) for i in indices]
-    if not indices:
-        return {"n": 0}
-    was_training = model.training
-    model.eval()
-    bank = _Bank(model, ds, indices, progress, cache_dir)
-    rms, sq, who = {}, {}, {}
-    for grp in bank.groups:
-        keys = [int(k) for k in grp.keys]
-        for a in range(0, len(keys), batch_size):
-            idx = keys[a:a + batch_size]
-            ctxs, targets, centroids, _, _ = bank.batch(grp.source, idx)
-            X, _ = model.reconstruct(grp.source, ctxs, centroids)
-            diag = torch.tensor([c.bbox_diagonal for c in ctxs], dtype=X.dtype, device=X.device)
-            r = (((X - targets) ** 2).sum(-1).mean(-1).sqrt() / diag).cpu().numpy()
-            e = ((X - targets) ** 2).sum(-1).mean(-1).cpu().numpy()
-            for k, i in enumerate(idx):
-                rms[i], sq[i], who[i] = float(r[k]), float(e[k]), grp.identity
-    model.train(was_training)
-    out = _scores(np.array([rms[i] for i in indices]), np.array([sq[i] for i in indices]))
-    identities = sorted(set(who.values()))
-    if len(identities) > 1:
-        out["per_identity"] = {str(k): _scores(np.array([rms[i] for i in indices if who[i] == k]),
-                                               np.array([sq[i] for i in indices if who[i] == k]))
-                               for k in identities}
-    return out
+    tc = train_config
+    torch.manual_seed(tc.seed)
+    if checkpoint is None:
+        cfg = model_config
+        if tc.normalize_scale:
+            cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.V[ds.source_index])))
+        model = build_model(cfg, config_kind(cfg))
+        start, curves, opt_state, metrics, before = 0, _fresh_curves(), None, {}, 0.0
+    else:
+        model = model_from_checkpoint(checkpoint)
+        start, curves, opt_state = int(checkpoint["step"]), checkpoint["curves"], checkpoint.get("optimizer") or None
+        metrics = {"resumed_fresh_optimizer": True} if opt_state is None and start > 0 else {}
+        metrics.update(checkpoint["metrics"])
+        before = metrics.get("train_seconds", 0.0)
+    if tc.augment_faces and tc.augment_fraction > 0 and not all(
+            hasattr(model, a) for a in ("shape_codes", "decode_batch", "local_features")):
+        raise ValueError(f"train: scan-like target encodings (augment_faces) need a model with a global code "
+                         f"(shape_codes, decode_batch, local_features); {type(model).__name__} has none")
+    model.to(torch.device("cpu") if device is None else device).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    if opt_state:
+        opt.load_state_dict(opt_state)
+    return Run(model, opt, start, checkpoint is not None and opt_state is None and start > 0, curves, metrics, before)
+
+
+def train_step(run: Run, bank: ContextBank, loss_module: nn.Module, train_config: TrainConfig, step: int,
+               budget_used: float = 0.0) -> StepLog:
+    """One optimiser step of ``run``: the learning rate of ``step`` (and of the time budget spent),
+    the source and targets drawn by :func:`pandas_nb.sampler.step_generator` from ``bank``, the
+    loss of ``loss_module`` (``_ReconstructionLoss``, possibly under DDP), the gradient step.
+
+    Returns:
+        :class:`StepLog`, averaged over the processes.
+
+    Raises:
+        FloatingPointError: the loss is not finite (nothing is updated).
+    """
+    tc = train_config
+    rank, world = distributed.rank_and_world()
+    lr = tc.lr_at(step, budget_used if tc.time_budget > 0 else None)
+    for group in run.optimizer.param_groups:
+        group["lr"] = lr
+    augment = tc.augment_fraction if tc.augment_faces else 0.0
+    grp, pick, enc = bank.draw(step_generator(tc.seed, rank, step), tc.batch_size, augment)
+    ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick,
+                                                             with_jacobians=run.model.config.lambda_j > 0)
+    codes = None if enc is None else [c if e is None else e for c, e in zip(ctxs, enc)]
+    loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes)
+    used = (time.perf_counter() - run.loop_start) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0
+    logged = distributed.all_mean(torch.stack([
+        loss.detach().to(torch.float64), parts["mse"].to(torch.float64), parts["normal"].to(torch.float64),
+        parts["jacobian"].to(torch.float64), torch.tensor(used * world, dtype=torch.float64, device=loss.device)]))
+    if not bool(torch.isfinite(logged[:4]).all()):
+        raise FloatingPointError(
+            f"training stopped: the loss is not finite (NaN or inf) at step {step} "
+            f"(lr {lr:.3g}); lower the learning rate or check the data")
+    run.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if tc.grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(run.model.parameters(), tc.grad_clip)
+    run.optimizer.step()
+    lv, mv, nv, jv = (float(x) for x in logged[:4])
+    return StepLog(lv, mv, nv, jv, lr, float(logged[4]))
+
+
+def log_step(run: Run, step: int, log: StepLog, bar=None) -> None:
+    """Append step ``step``'s numbers to ``run.curves``; show the loss and the last validation on a
+    tqdm ``bar`` when given."""
+    c = run.curves
+    c["step"].append(step)
+    c["loss"].append(log.loss)
+    c["mse"].append(log.mse)
+    c["normal"].append(log.normal)
+    c.setdefault("jacobian", []).append(log.jacobian)
+    c["lr"].append(log.lr)
+    if bar is not None:
+        bar.set_postfix(loss=f"{log.loss:.3g}", val="none" if np.isnan(run.val_rms) else f"{run.val_rms:.4f}")
+
+
+def validate(run: Run, ds, indices, step: int, batch_size: int = 8, cache_dir=None) -> dict:
+    """Score ``run``'s model on the poses ``indices`` of ``ds``
+    (:func:`pandas_nb.evaluate.evaluate_reconstruction`) at ``step``: stored as ``metrics["val"]``,
+    a point of the ``val_rms_over_diag`` curve (once per step) and ``run.val_rms``."""
+    m = sheets.evaluate_reconstruction(run.model, ds, indices, batch_size, cache_dir=cache_dir)
+    run.val_rms = m["rms_over_diag_mean"]
+    if not run.curves["val_step"] or run.curves["val_step"][-1] != step:
+        run.curves["val_step"].append(step)
+        run.curves["val_rms_over_diag"].append(run.val_rms)
+    run.metrics["val"] = m
+    return m
+
+
+def save_run(run: Run, out, train_config: TrainConfig, data_info: dict, step: int) -> Path:
+    """Write ``run`` at ``step`` to the checkpoint ``out`` (weights, settings, data, metrics,
+    curves, optimiser state)."""
+    return save_checkpoint(out, run.model, train_config, data_info, run.metrics, run.curves, run.optimizer, step)
+
+
+def _data_info(ds, bank: ContextBank, train_idx, val_idx, test_idx, unseen_idx) -> dict:
+    return {"fingerprint": ds.fingerprint, "path": str(getattr(ds, "path", "")), "family": getattr(ds, "family", None),
+            "n_shapes": int(len(ds.V)), "source_index": int(ds.source_index),
+            "n_sources": int(len(set(np.asarray(ds.source_of, np.int64)[train_idx].tolist()))),
+            "n_train": int(len(train_idx)), "n_val": int(len(val_idx)), "n_test": int(len(test_idx)),
+            "n_test_identities": int(len(unseen_idx)), "training_groups": [g.name for g in bank.groups]}
 
 
 # -------------------------------------------------------------------------------- training
-
-
-def _held_out(ds, name: str) -> np.ndarray:
-    """Split ``name`` without the sources (a rest pose decoded from itself is exact by construction)."""
-    sources = set(_sources_of(ds).tolist())
-    return np.array([i for i in _split(ds, name) if int(i) not in sources], np.int64)
 
 
 def train(data, out=None, model_config=None, train_config: TrainConfig | None = None,
@@ -411,7 +382,12 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
             rest pose).
         out: checkpoint path, written at every validation and at the end (rank 0); ``None``: no file.
         model_config: architecture (default ``PaNDaSConfig.preset("cpu-fast")``); the config of
-            another model kind trains that kind (:func:`pandas_nb.checkpoint.build_model`).
+            another model kind trains that kind (:func:`pandas_nb.checkpoint.build_model`). A
+            PaNDaS config with ``encode_faces`` below the source's face count trains at that coarse
+            resolution (:func:`pandas_nb.coarse.at_encoder_resolution`; one not below it trains at
+            full resolution and is saved with ``encode_faces = 0``); the metrics then add
+            ``"full_resolution"``: the coarse mesh's size, the decimation and
+            :func:`~pandas_nb.evaluate.evaluate_full_resolution` of the test split (rank 0).
         train_config: optimisation and sampling (default :class:`TrainConfig`).
         resume: a checkpoint to continue from (same data and model config, else ``ValueError``);
             training continues up to ``train_config.steps``. A checkpoint without optimiser state
@@ -425,168 +401,85 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
     """
     from tqdm.auto import tqdm
 
-
-    ds = _as_dataset(data)
+    fine = _as_dataset(data)
     tc = train_config or TrainConfig()
-    rank, world = _dist()
-    device = torch.device(tc.device)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError("train: device 'cuda' requested but torch sees no CUDA device")
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", rank)) % torch.cuda.device_count())
+    rank, world = distributed.rank_and_world()
+    device = distributed.device_for_rank(tc.device)
+    ck = read_checkpoint(resume) if resume is not None else None
+    ds, cfg, coarse = at_encoder_resolution(fine, _model_config(fine, model_config, tc, ck))
     train_idx, val_idx, test_idx = _split(ds, "train"), _held_out(ds, "val"), _held_out(ds, "test")
     unseen_idx = _held_out(ds, "test_identities")
     if len(train_idx) == 0:
         raise ValueError("train: the dataset has an empty 'train' split")
 
-    start, opt_state = 0, None
-    curves = {"step": [], "loss": [], "mse": [], "normal": [], "jacobian": [], "lr": [], "val_step": [],
-              "val_rms_over_diag": []}
-    fresh_optimizer = False
-    if resume is not None:
-        ck = read_checkpoint(resume)
-        fp = ck["data"].get("fingerprint")
-        if fp != ds.fingerprint:
-            raise ValueError(f"resume: {ck['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
-        given = model_config
-        if given is not None and tc.normalize_scale:  # the stored config has the data's scale filled in
-            given = dataclasses.replace(given, coord_scale=ck["model_config"].coord_scale)
-        if given is not None and given != ck["model_config"]:
-            raise ValueError(f"resume: model config differs from the checkpoint's ({ck['model_config']})")
-        cfg = ck["model_config"]
-        torch.manual_seed(tc.seed)
-        model = model_from_checkpoint(ck)
-        start, curves, opt_state = int(ck["step"]), ck["curves"], ck.get("optimizer") or None
-        fresh_optimizer = opt_state is None and start > 0
-    else:
-        cfg = PaNDaSConfig.preset("cpu-fast") if model_config is None else model_config
-        if tc.normalize_scale:
-            cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.V[ds.source_index])))
-        torch.manual_seed(tc.seed)
-        model = build_model(cfg, config_kind(cfg))
-    if tc.augment_faces and tc.augment_fraction > 0 and not all(
-            hasattr(model, a) for a in ("shape_codes", "decode_batch", "local_features")):
-        raise ValueError(f"train: scan-like target encodings (augment_faces) need a model with a global code "
-                         f"(shape_codes, decode_batch, local_features); {type(model).__name__} has none")
-    model.to(device).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    if opt_state:
-        opt.load_state_dict(opt_state)
-    if fresh_optimizer and rank == 0 and progress:
+    run = start_run(ds, cfg, tc, ck, device)
+    if run.fresh_optimizer and rank == 0 and progress:
         tqdm.write(f"resume: {ck['path']} holds no optimizer state (a shipped checkpoint); AdamW starts afresh")
+    # operators: with a disk cache, the ranks share the work (see pandas_nb.sampler.prepare_shared)
+    bank = ContextBank(run.model, ds, train_idx, progress and rank == 0, cache_dir, tc, shared=True)
+    loss_module = distributed.wrap(_ReconstructionLoss(run.model), device)
+    data_info = _data_info(ds, bank, train_idx, val_idx, test_idx, unseen_idx)
+    run.t0 = time.perf_counter()
+    identity = {int(i): identity_of_source(ds).get(int(s), int(s)) for i, s in enumerate(ds.source_of)}
+    val_pick = spread(val_idx, identity, tc.max_val_shapes)
 
-    # operators: with a disk cache, the ranks share the work (see _prepare_shared)
-    bank = _Bank(model, ds, train_idx, progress and rank == 0, cache_dir, tc, rank, world)
-
-    loss_module: nn.Module = _ReconstructionLoss(model)
-    if world > 1:
-        from torch.nn.parallel import DistributedDataParallel as DDP
-
-        loss_module = DDP(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
-
-    data_info = {"fingerprint": ds.fingerprint, "path": str(getattr(ds, "path", "")), "family": getattr(ds, "family", None),
-                 "n_shapes": int(len(ds.V)), "source_index": int(ds.source_index),
-                 "n_sources": int(len(set(_sources_of(ds)[train_idx].tolist()))),
-                 "n_train": int(len(train_idx)), "n_val": int(len(val_idx)), "n_test": int(len(test_idx)),
-                 "n_test_identities": int(len(unseen_idx)), "training_groups": [g.name for g in bank.groups]}
-    metrics: dict = {}
-    if fresh_optimizer:
-        metrics["resumed_fresh_optimizer"] = True
-    t0 = time.perf_counter()
-    val_rms = float("nan")
-    identity = {int(i): _identity_of_source(ds).get(int(s), int(s)) for i, s in enumerate(_sources_of(ds))}
-    val_pick = _spread(val_idx, identity, tc.max_val_shapes)
-
-    def validate(step, save=True):
-        nonlocal val_rms
-        if rank == 0 and len(val_pick):
-            m = evaluate_reconstruction(model, ds, val_pick, tc.batch_size, cache_dir=cache_dir)
-            val_rms = m["rms_over_diag_mean"]
-            if not curves["val_step"] or curves["val_step"][-1] != step:
-                curves["val_step"].append(step)
-                curves["val_rms_over_diag"].append(val_rms)
-            metrics["val"] = m
-        if save and rank == 0 and out is not None:
-            metrics["train_seconds"] = metrics.get("train_seconds_before", 0.0) + time.perf_counter() - t0
-            save_checkpoint(out, model, tc, data_info, metrics, curves, opt, step)
-
-    if resume is not None:
-        metrics.update(ck["metrics"])
-        metrics["train_seconds_before"] = metrics.get("train_seconds", 0.0)
-    elif rank == 0:
-        validate(0, save=False)  # the untrained model: the bar shows a number from the first step
+    if ck is None and rank == 0 and len(val_pick):  # the untrained model: the bar shows a number from the first step
+        validate(run, ds, val_pick, 0, tc.batch_size, cache_dir)
     end = tc.steps if stop_after is None else min(tc.steps, int(stop_after))
-    steps = range(start, end)
+    steps = range(run.start, end)
     # with a time budget the number of steps is not known: an iterator makes tqdm show count and rate
     bar = tqdm(iter(steps) if tc.time_budget > 0 else steps, desc="train", disable=not (progress and rank == 0),
-               initial=start, total=None if tc.time_budget > 0 else tc.steps)
+               initial=run.start, total=None if tc.time_budget > 0 else tc.steps)
     budget_used = 0.0  # fraction of tc.time_budget spent, as rank 0 measured it (all ranks agree)
-    augment = tc.augment_fraction if tc.augment_faces else 0.0
-    t_loop = time.perf_counter()
+    run.loop_start = time.perf_counter()
     for step in bar:
         if tc.time_budget > 0 and budget_used >= 1.0:
             end = step
             break
-        lr = tc.lr_at(step, budget_used if tc.time_budget > 0 else None)
-        for group in opt.param_groups:
-            group["lr"] = lr
-        grp, pick, enc = bank.draw(_step_generator(tc.seed, rank, step), tc.batch_size, augment)
-        ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick, with_jacobians=cfg.lambda_j > 0)
-        codes = None if enc is None else [c if e is None else e for c, e in zip(ctxs, enc)]
-        loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes)
-        used = (time.perf_counter() - t_loop) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0
-        logged = torch.stack([loss.detach().to(torch.float64), parts["mse"].to(torch.float64),
-                              parts["normal"].to(torch.float64), parts["jacobian"].to(torch.float64),
-                              torch.tensor(used * world, dtype=torch.float64, device=loss.device)])
-        if world > 1:
-            dist.all_reduce(logged)
-        logged /= world
-        budget_used = float(logged[4])
-        logged = logged[:4]
-        if not bool(torch.isfinite(logged).all()):
-            raise FloatingPointError(
-                f"training stopped: the loss is not finite (NaN or inf) at step {step} "
-                f"(lr {lr:.3g}); lower the learning rate or check the data")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if tc.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
-        opt.step()
-        lv, mv, nv, jv = (float(x) for x in logged)
-        curves["step"].append(step)
-        curves["loss"].append(lv)
-        curves["mse"].append(mv)
-        curves["normal"].append(nv)
-        curves.setdefault("jacobian", []).append(jv)
-        curves["lr"].append(lr)
-        if rank == 0:
-            bar.set_postfix(loss=f"{lv:.3g}", val=f"{val_rms:.4f}" if len(val_pick) else "none")
-        if (step + 1) % tc.val_every == 0 and step + 1 < end:
-            validate(step + 1)
+        log = train_step(run, bank, loss_module, tc, step, budget_used)
+        budget_used = log.budget_used
+        log_step(run, step, log, bar if rank == 0 else None)
+        if (step + 1) % tc.val_every == 0 and step + 1 < end and rank == 0:
+            if len(val_pick):
+                validate(run, ds, val_pick, step + 1, tc.batch_size, cache_dir)
+            if out is not None:
+                run.metrics["train_seconds"] = run.seconds()
+                save_run(run, out, tc, data_info, step + 1)
     bar.close()
-    metrics["steps"] = end
-    metrics["world_size"] = world
+    m = run.metrics
+    m["steps"] = end
+    m["world_size"] = world
     if world > 1:  # DDP keeps replicas equal; check it (cheap) and record the largest difference
-        flat = torch.cat([p.detach().reshape(-1).to(torch.float64) for p in model.parameters()])
-        gathered = [torch.empty_like(flat) for _ in range(world)]
-        dist.all_gather(gathered, flat)
-        metrics["replica_max_abs_diff"] = max(float((g - gathered[0]).abs().max()) for g in gathered)
-    metrics["train_seconds"] = metrics.pop("train_seconds_before", 0.0) + time.perf_counter() - t0
-    if rank == 0 and len(test_idx):
-        metrics["test"] = evaluate_reconstruction(model, ds, test_idx, tc.batch_size, cache_dir=cache_dir)
-    if rank == 0 and len(unseen_idx):
-        metrics["test_identities"] = m = evaluate_reconstruction(model, ds, unseen_idx, tc.batch_size, cache_dir=cache_dir)
-        if "test" in metrics:
-            metrics["test_identities_over_test"] = m["rms_over_diag_mean"] / metrics["test"]["rms_over_diag_mean"]
-    if rank == 0 and len(val_pick):
-        validate(end, save=False)
+        m["replica_max_abs_diff"] = distributed.replica_max_abs_diff(run.model)
+    m["train_seconds"] = run.seconds()
+    if rank == 0:
+        _final_scores(run, ds, fine, coarse, (test_idx, unseen_idx, val_pick), tc.batch_size, cache_dir)
     saved = None
     if rank == 0 and out is not None:
-        saved = save_checkpoint(out, model, tc, data_info, metrics, curves, opt, end)
-    if world > 1:
-        dist.barrier()  # every rank leaves together, after rank 0's evaluation and save
-    model.eval()
-    return TrainResult(model, metrics, curves, saved)
+        saved = save_run(run, out, tc, data_info, end)
+    distributed.barrier()  # every rank leaves together, after rank 0's evaluation and save
+    run.model.eval()
+    return TrainResult(run.model, m, run.curves, saved)
+
+
+def _final_scores(run: Run, ds, fine, coarse: dict | None, held_out: tuple, batch_size: int, cache_dir) -> None:
+    """The end of a run on rank 0: the test split, the held-out identities, the last validation and,
+    for a coarse run, the test split decoded on the full mesh ``fine``."""
+    test_idx, unseen_idx, val_pick = held_out
+    m = run.metrics
+    if len(test_idx):
+        m["test"] = sheets.evaluate_reconstruction(run.model, ds, test_idx, batch_size, cache_dir=cache_dir)
+    if len(unseen_idx):
+        m["test_identities"] = u = sheets.evaluate_reconstruction(run.model, ds, unseen_idx, batch_size,
+                                                                  cache_dir=cache_dir)
+        if "test" in m:
+            m["test_identities_over_test"] = u["rms_over_diag_mean"] / m["test"]["rms_over_diag_mean"]
+    if len(val_pick):
+        validate(run, ds, val_pick, m["steps"], batch_size, cache_dir)
+    if coarse is not None:
+        test = [int(i) for i in fine.split("test")] if "test" in fine.meta["splits"] else []
+        m["full_resolution"] = {**coarse, **({"test": sheets.evaluate_full_resolution(run.model, fine, test, cache_dir)}
+                                             if test else {})}
 
 
 # ------------------------------------------------------------------------------------- CLI
@@ -703,23 +596,15 @@ def cli_main(argv: list[str]) -> int:
         tc = TrainConfig(**tdict)
         ds = load_dataset(args.data, val_fraction=args.val_fraction, test_fraction=args.test_fraction,
                           split_seed=args.split_seed, source_name=args.source_name, clean=args.clean)
+        cfg = encoder_resolution(cfg, len(ds.F), args.encode_faces)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    started_group = False
-    if world > 1 and not dist.is_initialized():
-        backend = "nccl" if args.device == "cuda" else "gloo"
-        if args.device == "cuda":
-            torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
-        dist.init_process_group(backend=backend)
-        started_group = True
+    started_group = distributed.start_process_group(args.device)
     try:
-        from .coarse import train_coarse
-
-        result = train_coarse(ds, args.out, None if args.resume else cfg, tc, encode_faces=args.encode_faces,
-                              resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir)
+        result = train(ds, args.out, None if args.resume else cfg, tc, resume=args.resume, progress=not args.quiet,
+                       cache_dir=args.cache_dir)
     except FloatingPointError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -728,8 +613,8 @@ def cli_main(argv: list[str]) -> int:
         return 2
     finally:
         if started_group:
-            dist.destroy_process_group()
-    rank = _dist()[0] if not started_group else int(os.environ.get("RANK", "0"))
+            distributed.stop_process_group()
+    rank = distributed.world_from_env()[0] if started_group else distributed.rank_and_world()[0]
     if rank == 0:
         print(report(result.metrics, args.out))
         if args.metrics_json:

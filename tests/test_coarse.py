@@ -1,6 +1,5 @@
-"""Train coarse, decode fine (pandas_nb.coarse) and the shipped ICT face checkpoint."""
-
-import json
+"""Train coarse, decode fine (pandas_nb.coarse, the coarse step of pandas_nb.train.train, the
+coarse-mesh scores of pandas_nb.evaluate) and the shipped ICT face checkpoint."""
 
 import numpy as np
 import pytest
@@ -9,21 +8,24 @@ from conftest import bend, bent_family, finger
 
 import data_synth
 from data_synth.ict import side_masks
-from pandas_nb.checkpoint import CHECKPOINT_DIR, load_checkpoint, pretrained, read_checkpoint
-from pandas_nb.coarse import (COARSE_ABOVE, COARSE_FACES, coarse_dataset, default_encode_faces,
-                              evaluate_full_resolution, partial_pose_scores, train_coarse)
+from pandas_nb.checkpoint import load_checkpoint, pretrained, read_checkpoint
+from pandas_nb.coarse import (COARSE_ABOVE, COARSE_FACES, at_encoder_resolution, coarse_dataset,
+                              default_encode_faces, encoder_resolution)
 from pandas_nb.config import PaNDaSConfig, TrainConfig
 from pandas_nb.data import load_ict_face
 from pandas_nb.dataset import load_dataset
+from pandas_nb.evaluate import EvalSettings, evaluate, evaluate_full_resolution, partial_pose_scores, recorded_metrics
 from pandas_nb.interpolate import Interpolator, encode
 from pandas_nb.masks import vertex_to_face_mask
 from pandas_nb.mesh import bounding_box_diagonal
 from pandas_nb.nn.model import PaNDaS
 from pandas_nb.poisson import untouched_vertices
 from pandas_nb.resolution import coarse_map
+from pandas_nb.train import train
 
 TINY = PaNDaSConfig.preset("tiny")
 COARSE = 320  # the finger at level 3 has 1280 faces
+TINY_COARSE = PaNDaSConfig.preset("tiny", encode_faces=COARSE)
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +37,7 @@ def family():
 def trained(family, tmp_path_factory):
     out = tmp_path_factory.mktemp("coarse") / "coarse.pt"
     tc = TrainConfig(steps=80, batch_size=4, lr=1e-2, warmup=2, val_every=80, seed=0)
-    return train_coarse(family, out, TINY, tc, encode_faces=COARSE, progress=False, cache_dir=False)
+    return train(family, out, TINY_COARSE, tc, progress=False, cache_dir=False)
 
 
 def test_default_rule():
@@ -113,12 +115,36 @@ def test_local_features_on_the_coarse_mesh(family, trained):
     assert scores["full"]["rms_over_diag_mean"] > 0 and scores["coarse"]["rms_over_diag_mean"] > 0
 
 
+def test_the_full_resolution_experiment_records_the_sheet(family, trained):
+    """The registry's full_resolution: the sheet of evaluate_full_resolution per method, its means as
+    records, and the other local features from a second model (the first one is left as it is)."""
+    model = trained.model
+    test = [int(i) for i in family.split("test")]
+    ev = evaluate({"pandas": model}, family, experiments=["full_resolution"], methods=["pandas", "identity"])
+    sheet = ev.summaries["full_resolution"]["pandas"]
+    direct = evaluate_full_resolution(model, family, test)
+    assert sheet["test"]["n"] == sheet["random_poses"]["n"] == len(test) and "symmetric_targets" not in sheet
+    for key in ("coarse", "full"):
+        for stat, v in direct[key].items():
+            assert sheet["test"][key][stat] == pytest.approx(v, rel=1e-9)
+    assert ev.value("pandas", "full_resolution", "rms_over_diag") == pytest.approx(direct["full"]["rms_over_diag_mean"])
+    assert ev.value("pandas", "full_resolution", "rms_over_diag_coarse") == pytest.approx(
+        direct["coarse"]["rms_over_diag_mean"])
+    assert ev.value("identity", "full_resolution", "rms_over_diag") == pytest.approx(direct["identity_rms_over_diag_mean"])
+    assert trained.metrics["full_resolution"]["test"]["full"]["rms_over_diag_mean"] == pytest.approx(
+        direct["full"]["rms_over_diag_mean"], rel=1e-6)
+    twin = sheet["coarse_features"]
+    assert twin["local_features_at"] == "coarse" and model.config.local_features_at == "fine"
+    assert ev.value("pandas_coarse_features", "full_resolution", "rms_over_diag") == pytest.approx(
+        twin["full"]["rms_over_diag_mean"])
+    assert twin["coarse"]["rms_over_diag_mean"] == pytest.approx(direct["coarse"]["rms_over_diag_mean"], rel=1e-9)
+
+
 def test_coarse_training_is_deterministic_and_resumes_exactly(family, tmp_path):
     tc = TrainConfig(steps=6, batch_size=2, lr=3e-3, warmup=2, val_every=3, seed=1)
-    a = train_coarse(family, tmp_path / "a.pt", TINY, tc, encode_faces=COARSE, progress=False, cache_dir=False)
-    train_coarse(family, tmp_path / "b.pt", TINY, tc, encode_faces=COARSE, progress=False, cache_dir=False,
-                 stop_after=3)
-    b = train_coarse(family, tmp_path / "b.pt", None, tc, resume=tmp_path / "b.pt", progress=False, cache_dir=False)
+    a = train(family, tmp_path / "a.pt", TINY_COARSE, tc, progress=False, cache_dir=False)
+    train(family, tmp_path / "b.pt", TINY_COARSE, tc, progress=False, cache_dir=False, stop_after=3)
+    b = train(family, tmp_path / "b.pt", None, tc, resume=tmp_path / "b.pt", progress=False, cache_dir=False)
     assert b.model.config == a.model.config and b.metrics["steps"] == 6
     for k, v in a.model.state_dict().items():
         torch.testing.assert_close(b.model.state_dict()[k], v, rtol=0, atol=0)
@@ -126,13 +152,21 @@ def test_coarse_training_is_deterministic_and_resumes_exactly(family, tmp_path):
 
 def test_small_sources_train_at_full_resolution(family):
     tc = TrainConfig(steps=2, batch_size=2, val_every=2)
-    res = train_coarse(family, None, TINY, tc, progress=False, cache_dir=False)  # 1280 faces: below the rule
+    rule = encoder_resolution(TINY, len(family.F))  # 1280 faces: below the rule
+    res = train(family, None, rule, tc, progress=False, cache_dir=False)
     assert res.model.config.encode_faces == 0 and "full_resolution" not in res.metrics
-    res = train_coarse(family, None, PaNDaSConfig.preset("tiny", encode_faces=COARSE), tc, encode_faces=0,
-                       progress=False, cache_dir=False)
+    res = train(family, None, encoder_resolution(TINY_COARSE, len(family.F), 0), tc, progress=False, cache_dir=False)
     assert res.model.config.encode_faces == 0
     with pytest.raises(ValueError, match="nothing is coarse"):
         evaluate_full_resolution(res.model, family, [1])
+    # an encoder resolution above the source's faces: full resolution, saved as such
+    above = PaNDaSConfig.preset("tiny", encode_faces=2000)
+    ds, cfg, coarse = at_encoder_resolution(family, above)
+    assert ds is family and cfg.encode_faces == 0 and coarse is None
+    assert train(family, None, above, tc, progress=False, cache_dir=False).model.config.encode_faces == 0
+    assert encoder_resolution(TINY, 18460).encode_faces == COARSE_FACES
+    with pytest.raises(ValueError, match="faces must be an integer"):
+        encoder_resolution(TINY, 1280, 2)
 
 
 def test_the_train_command_trains_coarse(family, tmp_path, capsys):
@@ -174,13 +208,25 @@ def test_partial_pose_scores_of_a_model_that_does_nothing(ict_dataset):
         assert r["vertex_blend_rms_over_diag"] < 0.01 * r["partial_motion_rms_over_diag"]
     with pytest.raises(ValueError, match="no partial poses"):
         partial_pose_scores(model, bent_family(n=6))
+    # the registry's partial_poses: the same sheet, its means as records, the references
+    ev = evaluate({"pandas": model}, ict_dataset, experiments=["partial_poses"], settings=EvalSettings(max_items=2))
+    sheet = ev.summaries["partial_poses"]["pandas"]
+    assert [r["item"] for r in sheet["items"]] == [r["item"] for r in s["items"]] and set(sheet["by_side"]) == {"L", "R"}
+    for a, b in zip(sheet["items"], s["items"]):
+        assert a["rms_over_diag"] == pytest.approx(b["rms_over_diag"], rel=1e-9)
+    mean = lambda key: np.mean([r[key] for r in s["items"]])  # noqa: E731
+    assert ev.value("pandas", "partial_poses", "partial_rms_over_diag") == pytest.approx(mean("rms_over_diag"))
+    assert ev.value("identity", "partial_poses", "partial_rms_over_diag") == pytest.approx(
+        mean("partial_motion_rms_over_diag"))
+    assert ev.value("vertex_blend", "partial_poses", "partial_rms_over_diag") == pytest.approx(
+        mean("vertex_blend_rms_over_diag"))
 
 
 def test_shipped_ict_face_checkpoint_is_local():
     """A left-only smile from the code of the full smile: the mask confines the motion (the right half
     moves about 4x less than without the mask) and the result comes closer to the true left-only pose
     than the neutral face does; the numbers of metrics.json, with margin."""
-    entry = json.loads((CHECKPOINT_DIR / "metrics.json").read_text())["ict_face"]
+    entry = recorded_metrics("ict_face")
     model = load_checkpoint("ict_face")
     assert pretrained("ict_face").stat().st_size < 5_000_000
     assert model.config.encode_faces == COARSE_FACES
@@ -205,36 +251,6 @@ def test_shipped_ict_face_checkpoint_is_local():
     item = next(r for r in entry["partials"]["items"] if r["item"] == "mouthSmile_L")
     assert err == pytest.approx(item["rms_over_diag"], rel=0.05)
     assert moved[out].mean() == pytest.approx(item["outside_displacement_mean"], rel=0.05)
-
-
-def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
-    """make_checkpoints' ict_face recipe (tiny sizes): coarse training, the file without optimiser
-    state, and the metrics entry with the full-resolution and partial-pose scores."""
-    from pandas_nb import make_checkpoints as mc
-
-    recipe = mc.RECIPES["ict_face"]
-    assert recipe["model"]["encode_faces"] == COARSE_FACES
-    assert recipe["train"].get("time_budget", 0) == 0 and recipe["train"]["seed"] == 0  # fixed steps: reproducible
-    tiny = {**recipe, "data": {**recipe["data"], "n": 4}, "preset": "tiny", "nproc": 1,
-            "train": {**recipe["train"], "steps": 2, "batch_size": 2, "val_every": 2}}
-    monkeypatch.setitem(mc.RECIPES, "ict_face", tiny)
-    assert mc.main(["--families", "ict_face", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
-                    "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
-    entry = json.loads((tmp_path / "ck" / "metrics.json").read_text())["ict_face"]
-    assert entry["dataset_command"] == "python -m data_synth make --family ict_face --n 4 --seed 0 --out DIR"
-    ck = read_checkpoint(tmp_path / "ck" / "ict_face.pt")
-    assert ck["optimizer"] == {} and ck["model_config"].encode_faces == COARSE_FACES
-    assert ck["model_config"].coord_scale == 1.0
-    n_test = 21 + 1  # the symmetric targets and one random pose
-    assert entry["test"]["n"] == entry["test_coarse"]["n"] == n_test
-    full = entry["full_resolution"]
-    assert full["fine_faces"] == 18460 and full["coarse_faces"] <= COARSE_FACES
-    assert full["symmetric_targets"]["n"] == 21 and full["random_poses"]["n"] == 1
-    assert full["coarse_features"]["local_features_at"] == "coarse"
-    p = entry["partials"]
-    assert p["n"] == 42 and set(p["by_side"]) == {"L", "R"}
-    assert p["max"]["vertex_blend_rms_over_diag"] < 0.05 * p["mean"]["partial_motion_rms_over_diag"]
-    assert "linear" in entry["interpolation"]
 
 
 def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_another():

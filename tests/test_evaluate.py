@@ -15,6 +15,8 @@ from pandas_nb.checkpoint import save_checkpoint
 from pandas_nb.config import NJFConfig
 from pandas_nb.dataset import load_dataset
 from pandas_nb.evaluate import (
+    COMPANIONS,
+    DEFAULT_EXPERIMENTS,
     EXPERIMENTS,
     METRICS,
     EvalSettings,
@@ -140,6 +142,11 @@ def test_companions_of_a_shipped_name(tmp_path):
     assert set(found) == {"njf", "pandas_maxpool"} and found["njf"] == tmp_path / "njf_hand.pt"
     assert missing["pandas_meanpool"] == "hand_meanpool"
     assert companion_checkpoints(str(tmp_path / "hand.pt"), tmp_path) == ({}, {})
+    # by default the companions of the repository's experiments/checkpoints/
+    found, missing = companion_checkpoints("hand")
+    assert set(found) == set(COMPANIONS) and missing == {}
+    found, missing = companion_checkpoints("body")
+    assert set(found) == {"njf"} and missing["pandas_signed"] == "body_signed"
 
 
 def test_evaluate_command_writes_the_flat_records(hand_data, tmp_path):
@@ -172,41 +179,20 @@ def test_bad_arguments_are_refused(hand_data):
                   settings=EvalSettings(max_items=1))
     assert ev.settings["skipped"] == {"remesh_code": "no learned model to encode with"}
     assert {r["method"] for r in ev.results} == {"linear"}
+    # the coarse-mesh experiments run when named, and need a model that encodes coarse
+    assert set(EXPERIMENTS) - set(DEFAULT_EXPERIMENTS) == {"full_resolution", "partial_poses"}
+    ev = evaluate({"pandas": random_model(0)}, hand_data, experiments=["full_resolution"])
+    assert "config.encode_faces" in ev.settings["skipped"]["full_resolution"] and ev.results == []
 
 
-def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
-    """The results command on a folder holding a family's model and one companion, with the
-    evaluation dataset already in place: tables, figures, the claims it can check."""
-    import shutil
-
-    from pandas_nb.results import build, dataset_command, families
-
-    ck = tmp_path / "ck"
-    save_checkpoint(ck / "hand.pt", random_model(3, std=0.05))
-    save_checkpoint(ck / "njf_hand.pt", NJF(NJFConfig.preset("tiny")))
-    (ck / "hand_odd.pt").write_bytes(b"")                 # not a companion name: listed as a family
-    assert families(ck) == ["hand", "hand_odd"]
-    (ck / "hand_odd.pt").unlink()
-    work = tmp_path / "work"
-    shutil.copytree(hand_data.path, work / "hand-eval")
-    assert dataset_command("hand", work / "hand-eval")[-8:-2] == ["hand", "--n", "40", "--seed", "1", "--out"]
-    with pytest.raises(ValueError, match="no evaluation dataset"):
-        dataset_command("my_meshes", work / "x", ck)
-    (ck / "metrics.json").write_text(json.dumps({"my_meshes": {"dataset_command": "python -m my_tool --out DIR"}}))
-    assert dataset_command("my_meshes", work / "x", ck) == [sys.executable, "-m", "my_tool", "--out", str(work / "x")]
-    (ck / "metrics.json").unlink()
-    page = build(tmp_path / "docs" / "results.md", ck, work=work, progress=False,
-                 settings=EvalSettings(n_samples=300, arap_iters=5, arap_steps=2, max_items=2))
-    text = page.read_text()
-    for section in ("## Headline", "## reconstruction", "## interpolation", "## local", "## scan", "## remesh_code",
-                    "## Exact by construction", "## Where PaNDaS loses", "## Beside the paper's claims"):
-        assert section in text
-    assert "`njf` njf_hand.pt" in text and "| `arap` |" in text
-    assert "*holistic interpolation: PaNDaS is more accurate than NJF* — hand: " in text
-    figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
-    assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code"))
-    doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
-    assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}
+def test_normal_ablation_alone_decodes_the_same_in_between_frames(hand_data, result):
+    """normal_ablation asked for alone decodes the frames that interpolation decodes when both run."""
+    models = {"pandas": random_model(0, std=0.05), "pandas_no_normal": random_model(1, std=0.05)}
+    alone = evaluate(models, hand_data, experiments=["normal_ablation"],
+                     settings=EvalSettings(n_samples=500, arap_iters=5, arap_steps=2))
+    assert alone.settings["skipped"] == {}
+    for r in alone.results:
+        assert r["value"] == pytest.approx(result.value(r["method"], "normal_ablation", r["metric"]), rel=1e-12)
 
 
 def test_each_identity_is_scored_on_its_own_source(tmp_path):

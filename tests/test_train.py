@@ -12,7 +12,8 @@ import torch
 from conftest import bent_family, bent_identities
 from pandas_nb.dataset import save_dataset
 from pandas_nb.nn import PaNDaSConfig
-from pandas_nb.train import TrainConfig, cli_main, evaluate_reconstruction, load_checkpoint, read_checkpoint, train
+from pandas_nb.evaluate import evaluate_reconstruction
+from pandas_nb.train import TrainConfig, cli_main, load_checkpoint, read_checkpoint, train
 
 TINY = PaNDaSConfig.preset("tiny")
 
@@ -143,64 +144,6 @@ def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
         cli_main(["--data", str(data)])  # --out missing
 
 
-def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
-    """The checkpoint recipe runs the data_synth command, trains, ships the file and records metrics (tiny sizes)."""
-    from pandas_nb import make_checkpoints as mc
-
-    rec = {"family": "hand", "data": {"n": 8, "seed": 0, "faces": 900, "scans": 0, "frames": 2},
-           "preset": "tiny", "model": {"lambda_j": 1.0}, "train": {"steps": 3, "batch_size": 2, "val_every": 3, "seed": 0}}
-    monkeypatch.setitem(mc.RECIPES, "hand", rec)
-    monkeypatch.setitem(mc.RECIPES, "hand_meanpool", {"base": "hand", "model": {"aggregator": "mean"}})
-    assert mc.main(["--names", "hand", "hand_meanpool", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
-                    "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
-    table = json.loads((tmp_path / "ck" / "metrics.json").read_text())
-    entry = table["hand"]
-    command = "python -m data_synth make --family hand --n 8 --seed 0 --faces 900 --scans 0 --frames 2 --out DIR"
-    assert entry["dataset_command"] == command
-    model = load_checkpoint(tmp_path / "ck" / "hand.pt", expected_fingerprint=entry["data_fingerprint"])
-    assert model.checkpoint_info["metrics"]["test"] == entry["test"]
-    assert entry["file_bytes"] < 5_000_000 and entry["steps"] == 3 and entry["steps_per_second"] > 0
-    assert 0 < entry["test_identity_baseline_rms_over_diag"] < 1
-    # the shipped form: no optimiser state, the dataset command instead of a machine path
-    ck = read_checkpoint(tmp_path / "ck" / "hand.pt")
-    assert ck["optimizer"] == {} and ck["data"]["path"] == command
-    # the ablation: the same data and training, the aggregator changed
-    ab = read_checkpoint(tmp_path / "ck" / "hand_meanpool.pt")
-    assert ab["model_config"].aggregator == "mean" and ab["model_config"].lambda_j == 1.0
-    assert ab["data"]["fingerprint"] == entry["data_fingerprint"] and table["hand_meanpool"]["steps"] == 3
-    # resuming from a shipped file continues with a fresh optimizer, and says so
-    ds_dir = next((tmp_path / "work").iterdir())
-    r = train(ds_dir, None, None, TrainConfig(steps=5, batch_size=2, val_every=5, seed=0), resume=ck["path"],
-              progress=False, cache_dir=False)
-    assert r.metrics["steps"] == 5 and r.metrics["resumed_fresh_optimizer"] is True
-
-
-def test_recipes_resolve_their_bases():
-    from pandas_nb import make_checkpoints as mc
-
-    hand = mc.recipe("hand")
-    assert hand["model_kind"] == "pandas" and hand["data"]["identities"] > 1 and hand["train"]["steps"] > 0
-    mean = mc.recipe("hand_meanpool")
-    assert mean["model"] == {**hand["model"], "aggregator": "mean"} and mean["data"] == hand["data"]
-    assert mc.model_config(mean).aggregator == "mean" and mc.model_config(hand).aggregator == "spectral"
-    book = {"a": {"family": "hand", "data": {"n": 5, "seed": 1}, "preset": "tiny", "model": {"width": 4},
-                  "train": {"steps": 2, "lr": 1e-3}},
-            "b": {"base": "a", "train": {"steps": 7}, "data": {"identities": 2}},
-            "c": {"base": "b", "model_kind": "other", "model": {"depth": 2}},
-            "x": {"base": "y"}, "y": {"base": "x"}}
-    b = mc.recipe("b", book)
-    assert b["train"] == {"steps": 7, "lr": 1e-3} and b["data"] == {"n": 5, "seed": 1, "identities": 2}
-    assert b["model"] == {"width": 4} and b["preset"] == "tiny"
-    c = mc.recipe("c", book)  # another model kind does not inherit the architecture
-    assert c["model"] == {"depth": 2} and "preset" not in c and c["train"]["steps"] == 7
-    assert mc.dataset_command(b) == ["-m", "data_synth", "make", "--family", "hand", "--n", "5", "--seed", "1",
-                                     "--identities", "2"]
-    with pytest.raises(ValueError, match="cycle"):
-        mc.recipe("x", book)
-    with pytest.raises(ValueError, match="no recipe 'z'"):
-        mc.recipe("z", book)
-
-
 def test_time_budget_stops_and_schedules_by_time(family):
     tc = TrainConfig(steps=10**6, batch_size=2, lr=1e-3, warmup=2, val_every=10**6, time_budget=2.0,
                      max_val_shapes=2)
@@ -221,7 +164,7 @@ def _reference_single_source_loop(ds, cfg, tc):
     from pandas_nb.losses import pandas_loss
     from pandas_nb.mesh import bounding_box_diagonal
     from pandas_nb.nn import PaNDaS
-    from pandas_nb.train import _step_generator
+    from pandas_nb.sampler import step_generator
 
     cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.source)))
     torch.manual_seed(tc.seed)
@@ -232,7 +175,7 @@ def _reference_single_source_loop(ds, cfg, tc):
     for step in range(tc.steps):
         for group in opt.param_groups:
             group["lr"] = tc.lr_at(step)
-        pick = idx[torch.randperm(len(idx), generator=_step_generator(tc.seed, 0, step))[: tc.batch_size].numpy()]
+        pick = idx[torch.randperm(len(idx), generator=step_generator(tc.seed, 0, step))[: tc.batch_size].numpy()]
         ctxs = [model.prepare(ds.V[i], ds.F, cache_dir=False) for i in pick]
         T = torch.stack([c.verts for c in ctxs])
         X, J = model.reconstruct(S, ctxs, S.component_centroids(T))
@@ -321,13 +264,13 @@ def test_several_sources_resume_exactly(tmp_path):
 
 
 def test_validation_spreads_over_identities():
-    from pandas_nb.train import _spread
+    from pandas_nb.sampler import spread
 
     ident = {i: i // 10 for i in range(30)}
-    assert _spread(range(30), ident, 6) == [0, 1, 10, 11, 20, 21]
-    assert _spread(range(30), ident, 4) == [0, 1, 10, 20]
-    assert _spread(range(5), ident, 3) == [0, 1, 2]  # one identity: the first ones
-    assert _spread(range(3), ident, 8) == [0, 1, 2]
+    assert spread(range(30), ident, 6) == [0, 1, 10, 11, 20, 21]
+    assert spread(range(30), ident, 4) == [0, 1, 10, 20]
+    assert spread(range(5), ident, 3) == [0, 1, 2]  # one identity: the first ones
+    assert spread(range(3), ident, 8) == [0, 1, 2]
 
 
 def test_remeshed_sources_and_scan_like_encodings(monkeypatch, tmp_path):
@@ -456,7 +399,6 @@ def test_report_names_the_held_out_split_it_prints():
 
 
 def test_another_model_kind_trains_through_the_same_loop(tmp_path):
-    from pandas_nb import make_checkpoints as mc
     from pandas_nb.config import NJFConfig
 
     ds = bent_identities(n_per=6, identities=2, held_out=1)
@@ -465,8 +407,28 @@ def test_another_model_kind_trains_through_the_same_loop(tmp_path):
     ck = read_checkpoint(tmp_path / "njf.pt")
     assert ck["model_kind"] == "njf" and ck["step"] == 6 and np.isfinite(res.curves["loss"]).all()
     assert set(res.metrics["test"]["per_identity"]) == {"0", "1"} and res.metrics["test_identities"]["n"] == 5
-    rec = mc.recipe("njf_hand")
-    cfg = mc.model_config(rec)
-    assert isinstance(cfg, NJFConfig) and cfg == NJFConfig.preset("cpu-fast")
-    assert rec["data"] == mc.recipe("hand")["data"] and rec["train"] == mc.recipe("hand")["train"]
-    assert rec["nproc"] == mc.recipe("hand")["nproc"]
+
+
+def test_the_parts_of_a_run_one_by_one(family):
+    """start_run, train_step, log_step and validate, called by hand, do what train does with them."""
+    from pandas_nb.sampler import ContextBank
+    from pandas_nb.train import _ReconstructionLoss, log_step, start_run, train_step, validate
+
+    tc = _tc(seed=2, steps=3)
+    run = start_run(family, TINY, tc)
+    assert run.start == 0 and run.curves["step"] == [] and not run.fresh_optimizer and run.model.training
+    bank = ContextBank(run.model, family, family.split("train"), cache_dir=False, tc=tc)
+    loss = _ReconstructionLoss(run.model)
+    for step in range(3):
+        log = train_step(run, bank, loss, tc, step)
+        log_step(run, step, log)
+        assert np.isfinite(log.loss) and log.lr == pytest.approx(tc.lr_at(step)) and log.budget_used == 0.0
+    assert run.curves["step"] == [0, 1, 2] and len(run.curves["jacobian"]) == 3
+    pick = [int(i) for i in family.split("val")[:2]]
+    m = validate(run, family, pick, 3, cache_dir=False)
+    assert m["n"] == 2 and run.val_rms == m["rms_over_diag_mean"] and run.curves["val_step"] == [3]
+    validate(run, family, pick, 3, cache_dir=False)
+    assert run.curves["val_step"] == [3]  # one point per step
+    # the same three steps inside train give the same weights
+    ref = train(family, None, TINY, tc, progress=False, cache_dir=False).model
+    assert _equal_weights(run.model, ref)

@@ -44,21 +44,3 @@ def test_torchrun_two_cpu_processes_several_sources(tmp_path):
 
     init = PaNDaS(ck["model_config"])
     assert float((init.h.out.weight - ddp.h.out.weight).detach().abs().max()) > 0
-
-
-@pytest.mark.timeout(240)
-def test_make_checkpoints_trains_a_recipe_under_torchrun(tmp_path, monkeypatch):
-    """The recipe path for nproc > 1: every process runs the worker with the resolved recipe."""
-    from pandas_nb import make_checkpoints as mc
-
-    monkeypatch.setenv("PYTHONPATH", str(ROOT))
-
-    bent_identities(n_per=6, identities=2, held_out=0, out=tmp_path / "data")
-    rec = mc.recipe("r", {"r": {"family": "finger", "data": {"n": 12, "seed": 0}, "preset": "tiny",
-                                "model": {"aggregator": "max"}, "nproc": 2,
-                                "train": {"steps": 4, "batch_size": 2, "val_every": 2, "seed": 1}}})
-    mc._train_torchrun(2, rec, tmp_path / "data", tmp_path / "r.pt", False, tmp_path / "cache")
-    ck = read_checkpoint(tmp_path / "r.pt")
-    assert ck["metrics"]["world_size"] == 2 and ck["metrics"]["replica_max_abs_diff"] == 0.0
-    assert ck["model_config"].aggregator == "max" and ck["train_config"].steps == 4 and ck["step"] == 4
-    assert ck["data"]["n_sources"] == 2
