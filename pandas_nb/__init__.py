@@ -10,17 +10,19 @@ The design, the path of a mesh through the method and the interfaces kept stable
   :mod:`~pandas_nb.resolution` (decimation and barycentric maps between two resolutions);
 - the model: :mod:`~pandas_nb.config` (architecture and training settings), :mod:`pandas_nb.nn`
   (DiffusionNet, encoders, Jacobian generator, the ``PaNDaS`` module), :mod:`~pandas_nb.losses`;
-- data and training: :mod:`~pandas_nb.dataset` (the dataset folder), :mod:`~pandas_nb.train`
-  (loop, validation, DDP, ``train`` command), :mod:`~pandas_nb.checkpoint` (file format, shipped
-  names), :mod:`~pandas_nb.make_checkpoints` (rebuilds the shipped ones), :mod:`~pandas_nb.coarse`
-  (large meshes: train coarse, decode fine), :mod:`pandas_nb.data` (real meshes shipped with the
-  package);
+- data and training: :mod:`~pandas_nb.dataset` (the dataset folder), :mod:`~pandas_nb.checkpoint`
+  (file format, shipped names), :mod:`~pandas_nb.coarse` (large meshes: train coarse, decode fine),
+  :mod:`~pandas_nb.sampler` (what a training step draws), :mod:`~pandas_nb.distributed` (DDP),
+  :mod:`~pandas_nb.train` (the loop and its parts, ``train`` command), :mod:`pandas_nb.data` (real
+  meshes shipped with the package);
 - using a model: :mod:`~pandas_nb.masks` (per-face masks, geodesics), :mod:`~pandas_nb.interpolate`
   (interpolation, pose mixing, code statistics), :mod:`~pandas_nb.baselines` (what PaNDaS is
-  compared with), :mod:`~pandas_nb.metrics`;
+  compared with), :mod:`~pandas_nb.metrics`, :mod:`pandas_nb.evaluate` (the registry of experiments);
 - :mod:`pandas_nb.viz` (widgets and static pictures), :mod:`~pandas_nb.cli` (``python -m pandas_nb``).
 
 ``pandas_nb.pretrained(name)`` is the path of a shipped checkpoint (:func:`pandas_nb.checkpoint.pretrained`).
+The tooling that rebuilds the checkpoints, the galleries and the results page is in ``tools/`` of
+the repository, not in the package.
 """
 
 __version__ = "0.1.0"

@@ -2,7 +2,7 @@
 
 The classroom demo (:mod:`pandas_nb.demo`) offers, for a shipped checkpoint ``name``, the poses of
 ``pandas_nb/galleries/<name>.npz``. The file is made once, at build time, by
-``python -m pandas_nb.make_galleries`` (from ``data_synth`` for the synthetic families, from the
+``python -m tools.make_galleries`` (from ``data_synth`` for the synthetic families, from the
 shipped ICT FaceKit data for ``ict_face``); at run time it is read with :func:`load_gallery` and
 nothing else is needed, no generator and no download.
 
@@ -120,7 +120,7 @@ def check_demo_models(models=None, folder: str | os.PathLike | None = None) -> l
     models = available if models is None else list(models)
     if not models:
         raise ValueError("no model to show: the demo needs a shipped checkpoint with a gallery "
-                         "(pandas_nb/galleries/<name>.npz, built by python -m pandas_nb.make_galleries)")
+                         "(pandas_nb/galleries/<name>.npz, built by python -m tools.make_galleries)")
     unknown = [m for m in models if m not in available]
     if unknown:
         raise ValueError(f"no demo for {unknown}: the demo offers the models with a shipped checkpoint and "

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pandas_nb.gallery import GALLERY_DIR, Gallery, demo_models, gallery_names, load_gallery, save_gallery
-from pandas_nb.make_galleries import RECIPES, build_gallery
+from tools.make_galleries import RECIPES, build_gallery
 
 
 def test_shipped_galleries_are_small_and_consistent():

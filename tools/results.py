@@ -1,18 +1,20 @@
 """Regenerate ``docs/results.md`` and its figures: every table of the evaluation, from what is shipped.
 
-One documented command::
+One documented command, from the repository root::
 
-    python -m pandas_nb.results
+    python -m tools.results
 
 For every family with a shipped PaNDaS checkpoint (``hand``, ``body``, ``face``, and any other
 name in the checkpoint folder that is not a companion, e.g. ``ict_face``), it (1) makes a fresh
 evaluation dataset (data_synth families: ``python -m data_synth make --family F --n 40 --seed 1``,
-a seed the shipped models never saw; another family: the dataset command recorded for it in the
-folder's ``metrics.json``), (2) runs :func:`pandas_nb.evaluate.evaluate` with the checkpoint and
-its shipped companions (NJF-style model, ablations), and (3) writes the tables, the per-subset
-tables, a figure per experiment (``docs/results/<family>_<experiment>.png``), the cases where a
-baseline is exact by construction, where PaNDaS loses, and our numbers beside the paper's
-claims. ``--checkpoint-dir`` takes the models from another folder (e.g. provisional ones).
+a seed the shipped models never saw, run in this process; another family: the dataset command
+recorded for it in the checkpoint table, ``docs/metrics.json``), (2) runs
+:func:`pandas_nb.evaluate.evaluate` with the checkpoint and its companions (NJF-style model,
+ablations, from ``experiments/checkpoints/``), and (3) writes the tables, the per-subset tables, a
+figure per experiment (``docs/results/<family>_<experiment>.png``), the cases where a baseline is
+exact by construction, where PaNDaS loses, and our numbers beside the paper's claims.
+``--checkpoint-dir`` takes the models, their companions and their ``metrics.json`` from another
+folder (e.g. provisional ones).
 """
 
 from __future__ import annotations
@@ -23,11 +25,16 @@ import shlex
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .evaluate import COMPANIONS, EXPERIMENTS, EvalSettings, companion_checkpoints, evaluate
+from data_synth.__main__ import main as data_synth_main
+from pandas_nb.checkpoint import CHECKPOINT_DIR
+from pandas_nb.dataset import load_dataset
+from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, DEFAULT_EXPERIMENTS, EvalSettings, companion_checkpoints,
+                                evaluate, recorded_metrics)
 
 __all__ = ["EVAL_DATA", "ORDER", "COLUMNS", "families", "dataset_command", "max_turn", "build", "main"]
 
@@ -91,9 +98,8 @@ _HEADER = {
 
 
 def families(checkpoint_dir=None) -> list[str]:
-    """Names of the PaNDaS checkpoints in the folder that are families, not companions of one."""
-    from .checkpoint import CHECKPOINT_DIR
-
+    """Names of the PaNDaS checkpoints in the folder (default the shipped one) that are families,
+    not companions of one."""
     folder = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
     names = sorted(p.stem for p in folder.glob("*.pt"))
     companion = {pattern.format(family=f) for f in names for pattern in COMPANIONS.values()}
@@ -103,22 +109,24 @@ def families(checkpoint_dir=None) -> list[str]:
 
 def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_DATA["n"],
                     seed: int = EVAL_DATA["seed"]) -> list[str]:
-    """The command that writes ``family``'s evaluation dataset to ``out`` (see the module docstring).
+    """The command that writes ``family``'s evaluation dataset to ``out`` (see the module docstring);
+    another family's is read from ``checkpoint_dir/metrics.json`` (default ``docs/metrics.json``).
 
     Raises:
         ValueError: a family that is neither a data_synth family nor recorded with a dataset command.
     """
-    from .checkpoint import CHECKPOINT_DIR
-
     if family in SYNTHETIC:
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(n), "--seed", str(seed),
                 "--out", str(out), "--quiet"]
-    table = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir) / "metrics.json"
-    entry = json.loads(table.read_text()).get(family, {}) if table.is_file() else {}
+    table = None if checkpoint_dir is None else Path(checkpoint_dir) / "metrics.json"
+    try:
+        entry = recorded_metrics(family, table)
+    except (FileNotFoundError, KeyError):
+        entry = {}
     cmd = entry.get("dataset_command")
     if not cmd:
         raise ValueError(f"no evaluation dataset for {family!r}: not a data_synth family and no dataset_command "
-                         f"for it in {table}")
+                         f"for it in {table or 'docs/metrics.json'}")
     words = shlex.split(cmd)
     return [sys.executable if w == "python" else (str(out) if w == "DIR" else w) for w in words]
 
@@ -179,7 +187,7 @@ def _grid(panels, path: Path, ncols: int, size=2.2, title=None, vmax=None):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from .viz.static import draw
+    from pandas_nb.viz.static import draw
 
     nrows = int(np.ceil(len(panels) / ncols))
     height = size * nrows + (0.6 if title else 0.2)
@@ -254,7 +262,7 @@ def _figures(family: str, ev, F, folder: Path) -> dict:
         methods = [m for m in _methods_in(e["methods"])]
         errs = {m: np.linalg.norm(e["methods"][m] - GT, axis=1) for m in methods}
         vmax = float(np.percentile(np.concatenate(list(errs.values())), 99))
-        from .baselines import vertex_weights
+        from pandas_nb.baselines import vertex_weights
 
         w = vertex_weights(F, e["mask"], len(GT))[:, None]
         mask_rgb = (1 - w) * np.array([0.92, 0.9, 0.82]) + w * np.array([0.25, 0.45, 0.9])
@@ -367,9 +375,9 @@ def max_turn(ds) -> dict:
     frames: the polar rotation of the face's Jacobian (180 at most, the shortest arc)."""
     from scipy.spatial.transform import Rotation
 
-    from .baselines import polar
-    from .mesh import face_normals
-    from .poisson import PoissonSolver
+    from pandas_nb.baselines import polar
+    from pandas_nb.mesh import face_normals
+    from pandas_nb.poisson import PoissonSolver
 
     S, F = ds.source, ds.F
     solver = PoissonSolver(S, F)
@@ -410,61 +418,83 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
     return lines
 
 
+def _run_dataset_command(cmd: list[str]) -> None:
+    """Write an evaluation dataset: a ``data_synth`` command in this process, another tool's command
+    as a process."""
+    if cmd[1:3] == ["-m", "data_synth"]:
+        status = data_synth_main(cmd[3:])
+        if status != 0:
+            raise ValueError(f"`{' '.join(cmd)}` failed (exit {status})")
+    else:
+        subprocess.run(cmd, check=True)
+
+
+@dataclass
+class _Family:
+    """What the page shows of one family: its evaluation, the records by experiment and method,
+    the figures, the dataset command, the evaluation time and the largest turn of each motion."""
+
+    evaluation: object
+    results: dict
+    figures: dict
+    data_command: str
+    seconds: float
+    turns: dict
+
+
 def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/results-data"), progress: bool = True,
           settings: EvalSettings | None = None) -> Path:
     """Regenerate the results page ``out`` (and its figures in ``out`` without suffix).
 
     Args:
         out: the markdown file (``docs/results.md``).
-        checkpoint_dir: where the models are (default the shipped folder).
+        checkpoint_dir: where the models and their companions are (default: the shipped folder, and
+            the companions in ``experiments/checkpoints/``).
         only: restrict to these families.
         work: folder for the generated evaluation datasets.
         settings: :class:`pandas_nb.evaluate.EvalSettings` (default the evaluation's defaults).
     """
-    from .checkpoint import CHECKPOINT_DIR
-    from .dataset import load_dataset
-
     out = Path(out)
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
     ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
-    fams = [f for f in families(ck_dir) if only is None or f in only]
-    by_family, details, evals, figs, data_cmds, skipped, timing, turns = {}, {}, {}, {}, {}, {}, {}, {}
-    for fam in fams:
+    companion_dir = COMPANION_DIR if checkpoint_dir is None else ck_dir
+    done, skipped = {}, {}
+    for fam in (f for f in families(ck_dir) if only is None or f in only):
         data = Path(work) / f"{fam}-eval"
         try:
-            cmd = dataset_command(fam, data, ck_dir)
+            cmd = dataset_command(fam, data, checkpoint_dir)
         except ValueError as err:
             skipped[fam] = str(err)
             continue
         if not (data / "dataset.json").exists():
-            subprocess.run(cmd, check=True)
-        data_cmds[fam] = " ".join(["python"] + [("DIR" if w == str(data) else w) for w in cmd[1:] if w != "--quiet"])
+            _run_dataset_command(cmd)
         models = {"pandas": ck_dir / f"{fam}.pt"}
-        models.update(companion_checkpoints(fam, ck_dir)[0])
+        models.update(companion_checkpoints(fam, companion_dir)[0])
         ds = load_dataset(data)
         t0 = time.perf_counter()
         ev = evaluate(models, ds, settings=settings, keep_examples=True, progress=progress)
-        timing[fam] = time.perf_counter() - t0
-        by_family[fam], details[fam], evals[fam] = _by(ev.results), ev.details, ev
-        figs[fam] = _figures(fam, ev, ds.F, folder)
-        turns[fam] = max_turn(ds)
+        seconds = time.perf_counter() - t0
+        shown = " ".join(["python"] + [("DIR" if w == str(data) else w) for w in cmd[1:] if w != "--quiet"])
+        done[fam] = _Family(ev, _by(ev.results), _figures(fam, ev, ds.F, folder), shown, seconds, max_turn(ds))
         (folder / f"{fam}.json").write_text(json.dumps(ev.to_json(), indent=1) + "\n")
-    out.write_text(_page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck_dir, folder) + "\n")
+    out.write_text(_page(done, skipped, ck_dir, folder) + "\n")
     return out
 
 
-def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck_dir, folder) -> str:
-    from .checkpoint import CHECKPOINT_DIR
-
+def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
+    by_family = {f: d.results for f, d in done.items()}
+    details = {f: d.evaluation.details for f, d in done.items()}
+    evals = {f: d.evaluation for f, d in done.items()}
     rel = folder.name
+    shipped = Path(ck_dir).resolve() == CHECKPOINT_DIR.resolve()
     L = ["# Results: PaNDaS against its ablations, an NJF-style model and the baselines", "",
-         "Generated by `python -m pandas_nb.results"
-         + ("" if Path(ck_dir).resolve() == CHECKPOINT_DIR.resolve() else f" --checkpoint-dir {ck_dir}")
+         "Generated by `python -m tools.results"
+         + ("" if shipped else f" --checkpoint-dir {ck_dir}")
          + "`; do not edit by hand. The numbers are means over the items of each experiment on a fresh "
            "dataset per family (the raw records are in "
          + ", ".join(f"[`{rel}/{f}.json`]({rel}/{f}.json)" for f in by_family) + "). What each experiment "
-           "and metric means, and how translation is handled, is in `pandas_nb/evaluate.py` and "
+           "and metric means, and how translation is handled, is in `pandas_nb/evaluate/` and "
            "`pandas_nb/metrics.py`; in short:", "",
          "- *RMS/diag*, *CD/diag*, *HD/diag*: RMS vertex error, Chamfer and Hausdorff distance over the ground "
          "truth's bounding-box diagonal, with the prediction moved to the ground truth's vertex mean; "
@@ -482,9 +512,9 @@ def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck
          "baselines are given the target in correspondence, which the learned models are not; on scans ARAP "
          "gets landmarks (its handles go to the scan points closest to their true positions).", ""]
     L += ["## Settings", ""]
-    if Path(ck_dir).resolve() != CHECKPOINT_DIR.resolve():
+    if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
-              "`python -m pandas_nb.results` regenerates this page from the shipped checkpoints.", ""]
+              "`python -m tools.results` regenerates this page from the shipped checkpoints.", ""]
     L += ["| family | evaluation data | models | evaluation time |", "| --- | --- | --- | ---: |"]
     for fam, ev in evals.items():
         cks = ev.settings["checkpoints"]
@@ -493,9 +523,9 @@ def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck
                          + (f", {c['train_seconds'] / 60:.0f} min" if c.get("train_seconds") else "") + ")"
                          for m, c in cks.items())
         d = ev.settings["data"]
-        L.append(f"| {fam} | `{data_cmds[fam]}` ({d['n_shapes']} shapes, {d['n_vertices']} vertices, {d['n_test']} "
+        L.append(f"| {fam} | `{done[fam].data_command}` ({d['n_shapes']} shapes, {d['n_vertices']} vertices, {d['n_test']} "
                  f"test poses, {len(d['motions'])} motions, {d['n_partials']} partial poses, {d['n_scans']} scans) "
-                 f"| {desc} | {timing[fam]:.0f} s |")
+                 f"| {desc} | {done[fam].seconds:.0f} s |")
     if evals:
         s = next(iter(evals.values())).settings
         e = s["evaluation"]
@@ -526,7 +556,7 @@ def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck
             L.append(f"| `{m}` | " + " | ".join(_fmt(c.split(':')[1], rows[m][c]) if c in rows[m] else ""
                                                 for c in cols) + " |")
         L.append("")
-    for exp in EXPERIMENTS:
+    for exp in DEFAULT_EXPERIMENTS:
         if not any(exp in res for res in by_family.values()):
             continue
         L += [f"## {exp}", "", EXPLAIN[exp], ""]
@@ -539,9 +569,9 @@ def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck
                 sub = _subset_table(details[fam], exp, sub_metric)
                 if sub:
                     L += [f"{_HEADER[sub_metric]} per {'motion' if exp == 'interpolation' else 'part mask' if exp == 'local' else 'remesh'}:", ""] + sub + [""]
-            if exp in figs.get(fam, {}):
-                L += [f"![{fam} {exp}]({rel}/{figs[fam][exp]})", ""]
-    L += ["## Exact by construction", ""] + _exact(details, turns) + [""]
+            if exp in done[fam].figures:
+                L += [f"![{fam} {exp}]({rel}/{done[fam].figures[exp]})", ""]
+    L += ["## Exact by construction", ""] + _exact(details, {f: d.turns for f, d in done.items()}) + [""]
     L += ["## Where PaNDaS loses", ""] + _losses(by_family) + [""]
     L += ["## Beside the paper's claims", "",
           "The paper (Besnier et al., CVPR 2026) reports state-of-the-art accuracy against ARAPReg, SMS and NJF "
@@ -554,10 +584,12 @@ def _page(by_family, details, evals, figs, data_cmds, skipped, timing, turns, ck
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pandas_nb.results [--out docs/results.md] [--checkpoint-dir DIR] [--families ...]``."""
-    p = argparse.ArgumentParser(prog="python -m pandas_nb.results", description=__doc__.split("\n\n")[0])
+    """``python -m tools.results [--out docs/results.md] [--checkpoint-dir DIR] [--families ...]``."""
+    p = argparse.ArgumentParser(prog="python -m tools.results", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="docs/results.md", type=Path, help="the page to write (figures beside it)")
-    p.add_argument("--checkpoint-dir", default=None, help="folder of the models (default: the shipped ones)")
+    p.add_argument("--checkpoint-dir", default=None,
+                   help="folder of the models, their companions and metrics.json (default: the shipped ones, "
+                        "experiments/checkpoints/ and docs/metrics.json)")
     p.add_argument("--families", nargs="+", default=None, help="only these families")
     p.add_argument("--work", default="runs/results-data", type=Path, help="folder for the evaluation datasets")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")

@@ -1,17 +1,24 @@
-"""Rebuild the shipped pretrained checkpoints (``pandas_nb/checkpoints/<name>.pt``) from their recipes.
+"""Rebuild the shipped pretrained checkpoints and their companions from their recipes.
 
-One documented command::
+One documented command, from the repository root::
 
-    python -m pandas_nb.make_checkpoints --out pandas_nb/checkpoints
+    python -m tools.make_checkpoints
 
-For each checkpoint name in :data:`RECIPES` it (1) generates the dataset with
-``python -m data_synth make --family F --n N --seed S ...`` (the arguments are in the recipe),
-(2) trains with :func:`pandas_nb.train.train` (under ``torchrun`` with one thread per process
-when the recipe has ``nproc > 1``), (3) writes ``<name>.pt`` without optimiser state and with the
-dataset command as its data path (no machine path; resuming from a shipped file starts a fresh
-AdamW), and adds the name's entry (dataset command and fingerprint, settings, steps, wall time and
-steps/s, held-out metrics per identity and on the held-out identities) to ``metrics.json`` beside
-it. ``--names hand`` rebuilds one; ``--threads 1`` is best on a busy machine.
+For each checkpoint name in :data:`RECIPES` it (1) generates the dataset with the ``data_synth
+make`` command of the recipe (``python -m data_synth make --family F --n N --seed S ...``, run
+in this process), (2) trains with :func:`pandas_nb.train.train` (under ``torchrun`` with one
+thread per process when the recipe has ``nproc > 1``), (3) writes ``<name>.pt`` without optimiser
+state and with the dataset command as its data path (no machine path; resuming from a shipped file
+starts a fresh AdamW), and adds the name's entry (dataset command and fingerprint, settings,
+steps, wall time and steps/s, held-out metrics per identity and on the held-out identities, the
+error of doing nothing) to the checkpoint table. ``--names hand`` rebuilds one; ``--threads 1`` is
+best on a busy machine.
+
+Where the files go (:func:`destination`): a shipped name (:data:`pandas_nb.checkpoint.SHIPPED`)
+to the package's ``pandas_nb/checkpoints/``, a companion to ``experiments/checkpoints/``
+(:data:`pandas_nb.evaluate.COMPANION_DIR`), and the table is ``docs/metrics.json``
+(:data:`pandas_nb.evaluate.METRICS_TABLE`); ``--out DIR`` puts every ``.pt`` and the table
+(``DIR/metrics.json``) in ``DIR`` instead.
 
 A recipe is a dict with ``family``, ``data`` (the ``data_synth make`` options), ``model_kind``
 (a :data:`pandas_nb.checkpoint.MODEL_KINDS` name, default ``"pandas"``), ``preset`` and ``model``
@@ -28,10 +35,13 @@ The companions that :mod:`pandas_nb.evaluate` compares with are such recipes: ``
 with its family's steps and processes, so each takes as long as its family's model. The default
 ``--names hand body face`` rebuilds only the PaNDaS models.
 
-``ict_face`` is the ICT FaceKit face (18460 faces): it trains on its decimation to 2000 faces and
-is applied on the full mesh (:mod:`pandas_nb.coarse`, through the model's ``encode_faces``); its
-entry adds the full-resolution scores, the partial poses under the left/right masks and the
-displacement outside them (:func:`pandas_nb.coarse.checkpoint_scores`).
+Every PaNDaS recipe trains at the resolution of :func:`pandas_nb.coarse.encoder_resolution`
+(the rule of ``python -m pandas_nb train``). ``ict_face`` is the ICT FaceKit face (18460 faces): it
+trains on its decimation to 2000 faces and is applied on the full mesh (:mod:`pandas_nb.coarse`,
+through the model's ``encode_faces``); its entry adds the evaluation's ``full_resolution`` and
+``partial_poses`` sheets (:mod:`pandas_nb.evaluate.resolution`): the test poses decoded on the
+full mesh, with ``u`` computed on either mesh, the partial poses under the left/right masks and
+the displacement outside them.
 """
 
 from __future__ import annotations
@@ -44,11 +54,20 @@ import sys
 import time
 from pathlib import Path
 
-from .checkpoint import CHECKPOINT_DIR, read_checkpoint
-from .config import TrainConfig
-from .train import train
+from data_synth.__main__ import main as data_synth_main
+from pandas_nb import distributed
+from pandas_nb.checkpoint import CHECKPOINT_DIR, MODEL_KINDS, SHIPPED, load_checkpoint, read_checkpoint
+from pandas_nb.coarse import encoder_resolution
+from pandas_nb.config import TrainConfig
+from pandas_nb.dataset import load_dataset
+from pandas_nb.evaluate import COMPANION_DIR, METRICS_TABLE, EvalSettings, evaluate
+from pandas_nb.train import train
 
-__all__ = ["RECIPES", "recipe", "model_config", "dataset_command", "make_checkpoint", "identity_baseline", "main"]
+__all__ = ["RECIPES", "recipe", "model_config", "dataset_command", "destination", "table_path", "make_checkpoint",
+           "main"]
+
+#: the repository root (``python -m tools.make_checkpoints`` runs from there)
+ROOT = Path(__file__).resolve().parents[1]
 
 #: the recipe of every checkpoint name (see the module docstring); "nproc": training processes
 #: (torchrun, one thread each, gloo). Steps are fixed (not a time budget), so that a rebuild does not
@@ -83,7 +102,8 @@ RECIPES: dict[str, dict] = {
                            "normalize_scale": False}},
     # the hand trained on registered targets only (the paper's training), to report next to "hand"
     "hand_registered": {"base": "hand", "train": {"augment_faces": []}},
-    # the companions of pandas_nb.evaluate (COMPANIONS): same data, steps and processes as the family's model
+    # the companions of pandas_nb.evaluate (COMPANIONS, in experiments/checkpoints/): same data, steps and
+    # processes as the family's model
     "njf_hand": {"base": "hand", "model_kind": "njf", "preset": "cpu-fast"},
     "njf_body": {"base": "body", "model_kind": "njf", "preset": "cpu-fast"},
     "njf_face": {"base": "face", "model_kind": "njf", "preset": "cpu-fast"},
@@ -137,8 +157,6 @@ def model_config(rec: dict):
     alone for a recipe without a preset (or a class without presets)."""
     import importlib
 
-    from .checkpoint import MODEL_KINDS
-
     kind = rec["model_kind"]
     if kind not in MODEL_KINDS:
         raise ValueError(f"make_checkpoints: unknown model kind {kind!r}; known: {sorted(MODEL_KINDS)}")
@@ -174,32 +192,54 @@ def _data_folder(rec: dict, work_dir: Path) -> Path:
     return work_dir / "_".join(parts)
 
 
+def _make_data(rec: dict, folder: Path) -> None:
+    """Run the recipe's ``data_synth make`` command (in this process) to write ``folder``."""
+    status = data_synth_main(dataset_command(rec)[2:] + ["--out", str(folder), "--quiet"])
+    if status != 0:
+        raise ValueError(f"make_checkpoints: `python {' '.join(dataset_command(rec))}` failed (exit {status})")
+
+
+def destination(name: str, out_dir=None) -> Path:
+    """Where checkpoint ``name`` is written: ``out_dir/<name>.pt``, or without ``out_dir`` the
+    package's folder for a shipped name and ``experiments/checkpoints/`` for any other."""
+    if out_dir is not None:
+        return Path(out_dir) / f"{name}.pt"
+    return (CHECKPOINT_DIR if name in SHIPPED else COMPANION_DIR) / f"{name}.pt"
+
+
+def table_path(out_dir=None) -> Path:
+    """The checkpoint table: ``out_dir/metrics.json``, or ``docs/metrics.json`` without ``out_dir``."""
+    return METRICS_TABLE if out_dir is None else Path(out_dir) / "metrics.json"
+
+
 def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progress: bool = True,
                     cache_dir=None) -> dict:
-    """Generate the dataset of recipe ``name`` in ``work_dir``, train, write ``out_dir/<name>.pt``
-    (shipped form: no optimiser state, the dataset command as data path); return its metrics entry."""
+    """Generate the dataset of recipe ``name`` in ``work_dir``, train, write the checkpoint
+    (:func:`destination`; shipped form: no optimiser state, the dataset command as data path);
+    return its table entry."""
     rec = recipe(name) if rec is None else rec
-    out_dir, work_dir = Path(out_dir), Path(work_dir)
+    work_dir = Path(work_dir)
     data = _data_folder(rec, work_dir)
     cmd = dataset_command(rec)
     t0 = time.perf_counter()
     if not (data / "dataset.json").exists():
-        subprocess.run([sys.executable, *cmd, "--out", str(data), "--quiet"], check=True)
-    cfg, tc = model_config(rec), TrainConfig(**rec["train"])
-    out_path = out_dir / f"{name}.pt"
+        _make_data(rec, data)
+    tc = TrainConfig(**rec["train"])
+    out_path = destination(name, out_dir)
     nproc = int(rec["nproc"])
     t_train = time.perf_counter()
     if nproc > 1:
         _train_torchrun(nproc, rec, data, out_path, progress, cache_dir)
     else:
-        _fit(cfg)(data, out_path, cfg, tc, progress=progress, cache_dir=cache_dir)
+        _train(rec, data, out_path, progress, cache_dir)
     train_wall = time.perf_counter() - t_train
     shown = "python " + " ".join(cmd) + " --out DIR"
     _ship(out_path, shown)
     metrics = read_checkpoint(out_path)["metrics"]
     steps = metrics.get("steps", tc.steps)
+    ds = load_dataset(data)
     entry = {
-        "dataset_command": shown, "data_fingerprint": _fingerprint(data),
+        "dataset_command": shown, "data_fingerprint": ds.fingerprint,
         "model_kind": rec["model_kind"], "preset": rec.get("preset"), "model_overrides": rec["model"],
         "train": tc.to_dict(), "nproc": nproc, "steps": steps,
         "steps_per_second": round(steps / metrics["train_seconds"], 3),
@@ -208,28 +248,44 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
         "test": metrics.get("test"), "val": metrics.get("val"), "test_identities": metrics.get("test_identities"),
         "test_identities_over_test": metrics.get("test_identities_over_test"),
         "file_bytes": out_path.stat().st_size,
-        "test_identity_baseline_rms_over_diag": identity_baseline(data),
+        "test_identity_baseline_rms_over_diag": _identity_error(ds),
     }
-    if getattr(cfg, "encode_faces", 0):
-        from .checkpoint import load_checkpoint
-        from .coarse import checkpoint_scores
-
-        scores = checkpoint_scores(load_checkpoint(out_path), data, cache_dir=cache_dir)
+    if "full_resolution" in metrics:  # trained coarse: the validation was on the coarse mesh
         entry["val_coarse"] = entry.pop("val")
-        entry.update(scores, full_resolution={**metrics.get("full_resolution", {}), **scores["full_resolution"]},
-                     wall_seconds=round(time.perf_counter() - t0, 1),
-                     interpolation="not scored: every pose of this dataset is linear in its blendshape weights, "
-                                   "so linear interpolation is exact between any two of them (docs/data_synth.md)")
+        entry.update(_coarse_scores(out_path, ds, metrics))
+        entry["wall_seconds"] = round(time.perf_counter() - t0, 1)
     return entry
 
 
-def _fit(cfg):
-    """The training function of a model config: :func:`pandas_nb.coarse.train_coarse` for PaNDaS
-    (coarse above its face threshold, else plain training), :func:`pandas_nb.train.train` otherwise."""
-    from .coarse import train_coarse
-    from .config import PaNDaSConfig
+def _identity_error(ds) -> float | None:
+    """The test split's RMS/diag of doing nothing (each pose's source moved to its vertex mean): the
+    ``identity`` method of the evaluation's ``reconstruction`` (None without a test split)."""
+    ev = evaluate({}, ds, experiments=["reconstruction"], methods=["identity"])
+    return None if "reconstruction" in ev.settings["skipped"] else ev.value("identity", "reconstruction", "rms_over_diag")
 
-    return train_coarse if isinstance(cfg, PaNDaSConfig) else train
+
+def _coarse_scores(out_path: Path, ds, metrics: dict) -> dict:
+    """The entries of a coarse-trained checkpoint: the evaluation's ``full_resolution`` and
+    ``partial_poses`` sheets on the full-resolution dataset."""
+    ev = evaluate({"pandas": load_checkpoint(out_path)}, ds, experiments=["full_resolution", "partial_poses"],
+                  methods=["pandas"], settings=EvalSettings())
+    full = ev.summaries["full_resolution"]["pandas"]
+    out = {"test": {"n": full["test"]["n"], **full["test"]["full"]},
+           "test_coarse": {"n": full["test"]["n"], **full["test"]["coarse"]},
+           "full_resolution": {**metrics["full_resolution"], **{k: v for k, v in full.items() if k != "test"}},
+           "interpolation": "not scored: every pose of this dataset is linear in its blendshape weights, "
+                            "so linear interpolation is exact between any two of them (docs/data_synth.md)"}
+    if "partial_poses" in ev.summaries:
+        out["partials"] = ev.summaries["partial_poses"]["pandas"]
+    return out
+
+
+def _train(rec: dict, data, out_path, progress: bool, cache_dir) -> None:
+    """Train the resolved recipe ``rec`` on the dataset folder ``data`` into ``out_path``, at the
+    encoder resolution of :func:`pandas_nb.coarse.encoder_resolution`."""
+    ds = load_dataset(data)
+    cfg = encoder_resolution(model_config(rec), len(ds.F))
+    train(ds, out_path, cfg, TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
 
 
 def _ship(path: Path, data_path: str) -> None:
@@ -251,52 +307,36 @@ def _train_torchrun(nproc: int, rec: dict, data: Path, out_path: Path, progress:
     """Train recipe ``rec`` under torchrun (``nproc`` processes, one thread each): every process runs
     :func:`_worker` with the resolved recipe."""
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc),
-           "-m", "pandas_nb.make_checkpoints", "--worker", json.dumps(rec), "--data", str(data),
+           "-m", "tools.make_checkpoints", "--worker", json.dumps(rec), "--data", str(data),
            "--ckpt", str(out_path)]
     if cache_dir is not None:
         cmd += ["--cache-dir", str(cache_dir)]
     if not progress:
         cmd.append("--quiet")
-    subprocess.run(cmd, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    subprocess.run(cmd, check=True, env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": path})
 
 
 def _worker(rec: dict, data: str, out_path: str, progress: bool, cache_dir) -> int:
     import torch
-    import torch.distributed as dist
 
     torch.set_num_threads(1)
-    dist.init_process_group(backend="gloo")
+    distributed.start_process_group("cpu")
     try:
-        cfg = model_config(rec)
-        _fit(cfg)(data, out_path, cfg, TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
+        _train(rec, data, out_path, progress, cache_dir)
     finally:
-        dist.destroy_process_group()
+        distributed.stop_process_group()
     return 0
 
 
-def identity_baseline(data, split: str = "test") -> float:
-    """Mean RMS/diag of each pose's *source* (moved to the pose's vertex mean) against the split's
-    poses: the error of a model that does nothing, to read the trained numbers against."""
-    from .dataset import load_dataset
-    from .metrics import rms_over_diag
-
-    ds = load_dataset(data) if isinstance(data, (str, os.PathLike)) else data
-    errs = [rms_over_diag(ds.V[int(ds.source_of[i])], ds.V[int(i)], align="centroid") for i in ds.split(split)]
-    return sum(errs) / max(len(errs), 1)
-
-
-def _fingerprint(data: Path) -> str:
-    from .dataset import load_dataset
-
-    return load_dataset(data).fingerprint
-
-
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pandas_nb.make_checkpoints [--names ...] [--out DIR] [--work DIR] [--threads K]``."""
-    p = argparse.ArgumentParser(prog="python -m pandas_nb.make_checkpoints", description=__doc__.split("\n\n")[0])
+    """``python -m tools.make_checkpoints [--names ...] [--out DIR] [--work DIR] [--threads K]``."""
+    p = argparse.ArgumentParser(prog="python -m tools.make_checkpoints", description=__doc__.split("\n\n")[0])
     p.add_argument("--names", "--families", nargs="+", default=["hand", "body", "face"], choices=sorted(RECIPES),
                    help="checkpoints to rebuild (default: hand body face)")
-    p.add_argument("--out", default=str(CHECKPOINT_DIR), help="where the .pt files and metrics.json go")
+    p.add_argument("--out", default=None,
+                   help="one folder for every .pt file and metrics.json (default: shipped names to "
+                        "pandas_nb/checkpoints/, the others to experiments/checkpoints/, the table to docs/metrics.json)")
     p.add_argument("--work", default="runs/checkpoint-data", help="folder for the generated datasets")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     p.add_argument("--cache-dir", default=None, help="operator cache folder")
@@ -311,19 +351,19 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    metrics_path = out / "metrics.json"
-    table = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    if args.out is not None:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    table_file = table_path(args.out)
+    table = json.loads(table_file.read_text()) if table_file.exists() else {}
     for name in args.names:
-        entry = make_checkpoint(name, out, args.work, progress=not args.quiet, cache_dir=args.cache_dir)
+        entry = make_checkpoint(name, args.out, args.work, progress=not args.quiet, cache_dir=args.cache_dir)
         table[name] = entry
-        metrics_path.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
+        table_file.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
         t = entry["test"] or {}
         u = entry["test_identities"] or {}
         print(f"{name}: test RMS/diag {t.get('rms_over_diag_mean', float('nan')):.4%}, held-out identities "
               f"{u.get('rms_over_diag_mean', float('nan')):.4%}; {entry['steps']} steps at "
-              f"{entry['steps_per_second']:.2f}/s, {entry['wall_seconds']:.0f} s in all -> {out / (name + '.pt')}")
+              f"{entry['steps_per_second']:.2f}/s, {entry['wall_seconds']:.0f} s in all -> {destination(name, args.out)}")
     return 0
 
 

@@ -1,11 +1,11 @@
 """Build the shipped target galleries (``pandas_nb/galleries/<name>.npz``) of the classroom demo.
 
-One command::
+One command, from the repository root::
 
-    python -m pandas_nb.make_galleries [--names hand body face] [--out pandas_nb/galleries]
+    python -m tools.make_galleries [--names hand body face] [--out pandas_nb/galleries]
 
-For a synthetic family the builder runs the generator's command, as
-:mod:`pandas_nb.make_checkpoints` does, for a dataset of three poses
+For a synthetic family the builder runs the generator's command in this process, as
+:mod:`tools.make_checkpoints` does, for a dataset of three poses
 (``python -m data_synth make --family F --n 3 --seed 0``): its source (shape 0, the rest pose)
 is the source the checkpoints are trained on, its labels are the parts, and the targets are the
 named motions it stores (``sequences/``), each at its frame farthest from the rest pose (RMS over
@@ -14,21 +14,27 @@ ICT FaceKit neutral face (:func:`pandas_nb.data.load_ict_face`) and the targets 
 expressions of the kind its dataset holds (``data_synth.ict``: at most six blendshapes, weights
 up to 1); its parts are the blendshape groups (mouth, eyes, ...) that move each vertex.
 
-Every output is a function of the code and the shipped data (same command, same arrays).
-Nothing here imports ``data_synth``; the demo itself only reads the files (:mod:`pandas_nb.gallery`).
+Every output is a function of the code and the shipped data (same command, same arrays). The
+demo itself only reads the files (:mod:`pandas_nb.gallery`).
 """
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
+import contextlib
+import io
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .gallery import GALLERY_DIR, Gallery, save_gallery
+from data_synth.__main__ import main as data_synth_main
+from pandas_nb import metrics
+from pandas_nb.data import load_ict_face
+from pandas_nb.dataset import load_dataset
+from pandas_nb.gallery import GALLERY_DIR, Gallery, save_gallery
+from pandas_nb.masks import vertex_to_face_mask
+from pandas_nb.mesh import bounding_box_diagonal
+from pandas_nb.viz.static import render
 
 __all__ = ["RECIPES", "build_gallery", "main"]
 
@@ -68,13 +74,10 @@ THUMBNAIL_DPI = 80
 
 def _farthest_frame(rest, frames):
     """The frame of ``frames (K, n, 3)`` farthest from ``rest (n, 3)`` (RMS over the vertices)."""
-    rms = np.sqrt(((frames - rest) ** 2).sum(axis=2).mean(axis=1))
-    return frames[int(np.argmax(rms))]
+    return frames[int(np.argmax([metrics.rms(X, rest) for X in frames]))]
 
 
 def _face_regions(F, labels, part_names, regions):
-    from .masks import vertex_to_face_mask
-
     out = []
     for parts in regions.values():
         ids = [part_names.index(p) for p in parts]
@@ -83,22 +86,17 @@ def _face_regions(F, labels, part_names, regions):
 
 
 def _thumbnails(V, F, labels, displacements, view):
-    from .viz.static import render
-
     c = "#c9b79c" if labels is None else labels
     return [render(V + D, F, c, cmap="tab20", elev=view[0], azim=view[1],
                    size=(THUMBNAIL_INCHES, THUMBNAIL_INCHES), dpi=THUMBNAIL_DPI) for D in displacements]
 
 
 def _synthetic(name: str, recipe: dict) -> dict:
-    from .dataset import load_dataset
-
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "data_synth", "make", "--family", name, "--n", "3", "--seed", "0",
-               "--out", tmp, "--quiet"]
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]),
-                                                            os.environ.get("PYTHONPATH", "")])}
-        subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+        with contextlib.redirect_stdout(io.StringIO()):  # the command prints the folder it wrote
+            status = data_synth_main(["make", "--family", name, "--n", "3", "--seed", "0", "--out", tmp, "--quiet"])
+        if status != 0:
+            raise ValueError(f"python -m data_synth make --family {name} --n 3 --seed 0 failed (exit {status})")
         ds = load_dataset(tmp)
         V, sequences = ds.source, ds.sequences
     missing = [m for m in recipe["targets"] if m not in sequences]
@@ -112,8 +110,6 @@ def _synthetic(name: str, recipe: dict) -> dict:
 
 
 def _ict_face(recipe: dict) -> dict:
-    from .data import load_ict_face
-
     face = load_ict_face()
     names = [str(s) for s in face.names]
     groups = list(recipe["groups"])
@@ -139,7 +135,7 @@ def build_gallery(name: str, recipe: dict | None = None) -> Gallery:
         recipe = RECIPES[name]
     parts = _ict_face(recipe) if name == "ict_face" else _synthetic(name, recipe)
     V, F, labels = parts["V"], parts["F"], parts["labels"]
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    diag = bounding_box_diagonal(V)
     view = tuple(recipe["view"])
     part, radius, falloff = recipe["ball"]
     ids = np.flatnonzero(labels == parts["part_names"].index(part))
@@ -154,8 +150,8 @@ def build_gallery(name: str, recipe: dict | None = None) -> Gallery:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pandas_nb.make_galleries [--names ...] [--out DIR]``."""
-    p = argparse.ArgumentParser(prog="python -m pandas_nb.make_galleries", description=__doc__.split("\n\n")[0])
+    """``python -m tools.make_galleries [--names ...] [--out DIR]``."""
+    p = argparse.ArgumentParser(prog="python -m tools.make_galleries", description=__doc__.split("\n\n")[0])
     p.add_argument("--names", nargs="+", default=list(RECIPES), choices=sorted(RECIPES))
     p.add_argument("--out", default=str(GALLERY_DIR), help="output folder (default: the package's galleries/)")
     args = p.parse_args(argv)

@@ -1,0 +1,59 @@
+"""The results page of tools/results.py: built from a folder of models, with its tables, figures
+and the claims it can check."""
+import json
+import sys
+
+import pytest
+
+from conftest import SMALL_FACES, random_model
+from pandas_nb.checkpoint import save_checkpoint
+from pandas_nb.config import NJFConfig
+from pandas_nb.dataset import load_dataset
+from pandas_nb.evaluate import EvalSettings
+from pandas_nb.nn.njf import NJF
+
+
+@pytest.fixture(scope="module")
+def hand_data(tmp_path_factory):
+    """A small data_synth hand: 16 poses (2 test), 5 frames per motion, partial poses, one scan."""
+    from data_synth.dataset import make_dataset
+
+    out = tmp_path_factory.mktemp("hand") / "data"
+    make_dataset("hand", 16, 0, str(out), faces=SMALL_FACES["hand"], frames=5, n_scans=1, n_partial_targets=1,
+                 progress=False)
+    return load_dataset(out)
+
+
+def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
+    """The results command on a folder holding a family's model and one companion, with the
+    evaluation dataset already in place: tables, figures, the claims it can check."""
+    import shutil
+
+    from tools.results import build, dataset_command, families
+
+    ck = tmp_path / "ck"
+    save_checkpoint(ck / "hand.pt", random_model(3, std=0.05))
+    save_checkpoint(ck / "njf_hand.pt", NJF(NJFConfig.preset("tiny")))
+    (ck / "hand_odd.pt").write_bytes(b"")                 # not a companion name: listed as a family
+    assert families(ck) == ["hand", "hand_odd"]
+    (ck / "hand_odd.pt").unlink()
+    work = tmp_path / "work"
+    shutil.copytree(hand_data.path, work / "hand-eval")
+    assert dataset_command("hand", work / "hand-eval")[-8:-2] == ["hand", "--n", "40", "--seed", "1", "--out"]
+    with pytest.raises(ValueError, match="no evaluation dataset"):
+        dataset_command("my_meshes", work / "x", ck)
+    (ck / "metrics.json").write_text(json.dumps({"my_meshes": {"dataset_command": "python -m my_tool --out DIR"}}))
+    assert dataset_command("my_meshes", work / "x", ck) == [sys.executable, "-m", "my_tool", "--out", str(work / "x")]
+    (ck / "metrics.json").unlink()
+    page = build(tmp_path / "docs" / "results.md", ck, work=work, progress=False,
+                 settings=EvalSettings(n_samples=300, arap_iters=5, arap_steps=2, max_items=2))
+    text = page.read_text()
+    for section in ("## Headline", "## reconstruction", "## interpolation", "## local", "## scan", "## remesh_code",
+                    "## Exact by construction", "## Where PaNDaS loses", "## Beside the paper's claims"):
+        assert section in text
+    assert "`njf` njf_hand.pt" in text and "| `arap` |" in text
+    assert "*holistic interpolation: PaNDaS is more accurate than NJF* — hand: " in text
+    figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
+    assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code"))
+    doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
+    assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}
