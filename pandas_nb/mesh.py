@@ -36,9 +36,11 @@ __all__ = [
     "validate_mesh",
     "clean_mesh",
     "degenerate_faces",
+    "weld_vertices",
     "check_same_connectivity",
     "connected_components",
     "face_areas",
+    "face_edges",
     "face_normals",
     "vertex_normals",
     "write_ply",
@@ -126,19 +128,31 @@ def as_mesh_arrays(V, F, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     return V, as_face_array(F, len(V), name)
 
 
-def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(m,) float64 triangle areas, ``0.5 * |(v1 - v0) x (v2 - v0)|``."""
+def face_edges(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(m, 2, 3) float64 edge vectors ``v1 - v0`` and ``v2 - v0`` of each face.
+
+    >>> face_edges(np.eye(3), np.array([[0, 1, 2]])).tolist()
+    [[[-1.0, 1.0, 0.0], [-1.0, 0.0, 1.0]]]
+    """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
-    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    return 0.5 * np.linalg.norm(c, axis=1)
+    return np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1)
+
+
+def _doubled_area_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(m, 3) ``(v1 - v0) x (v2 - v0)``: the face normals times twice the face areas."""
+    e = face_edges(V, F)
+    return np.cross(e[:, 0], e[:, 1])
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(m,) float64 triangle areas, ``0.5 * |(v1 - v0) x (v2 - v0)|``."""
+    return 0.5 * np.linalg.norm(_doubled_area_normals(V, F), axis=1)
 
 
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """(m, 3) float64 unit normals ``(v1 - v0) x (v2 - v0)`` normalised (zero for degenerate faces)."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    c = _doubled_area_normals(V, F)
     nrm = np.linalg.norm(c, axis=1, keepdims=True)
     return np.divide(c, nrm, out=np.zeros_like(c), where=nrm > 0)
 
@@ -148,7 +162,7 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     (zero for a vertex without an incident face of non-zero area)."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
-    c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # 2 * area * normal
+    c = _doubled_area_normals(V, F)
     N = np.zeros_like(V)
     for k in range(3):
         np.add.at(N, F[:, k], c)
@@ -292,18 +306,45 @@ def validate_mesh(V, F, name: str = "mesh", area_tol: float = 1e-14) -> MeshRepo
     )
 
 
-def degenerate_faces(V, F, area_tol: float = 1e-14) -> np.ndarray:
+def degenerate_faces(V, F, area_tol: float | None = 1e-14) -> np.ndarray:
     """(m,) bool: the faces :func:`clean_mesh` drops (a repeated vertex index, or an area at most
-    ``area_tol`` times the squared bounding-box diagonal)."""
+    ``area_tol`` times the squared bounding-box diagonal; ``area_tol=None``: repeated indices only)."""
     V, F = as_mesh_arrays(V, F)
     rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    if area_tol is None:
+        return rep
     return rep | (face_areas(V, F) <= area_tol * max(bounding_box_diagonal(V), 1e-300) ** 2)
 
 
-def clean_mesh(V, F, area_tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drop degenerate faces (repeated index or zero area) and then unreferenced vertices.
+def weld_vertices(V, tol: float) -> np.ndarray:
+    """(n,) int64: for each vertex, the first vertex (in index order) that coincides with it, up to
+    ``tol`` times the bounding-box diagonal (coordinates rounded to that grid).
 
-    This is the explicit clean-up that :func:`validate_mesh` points to; nothing calls it silently.
+    >>> weld_vertices(np.array([[0.0, 0, 0], [1, 0, 0], [0, 0, 1e-12]]), 1e-9).tolist()
+    [0, 1, 0]
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if not tol > 0:
+        raise ValueError(f"weld_vertices: tol must be > 0, got {tol!r}")
+    grid = tol * max(bounding_box_diagonal(V), 1e-300)
+    _, first, inverse = np.unique(np.round(V / grid), axis=0, return_index=True, return_inverse=True)
+    return first[inverse.ravel()].astype(np.int64)
+
+
+def clean_mesh(V, F, area_tol: float | None = 1e-14, weld: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weld coinciding vertices (optional), drop degenerate faces, then unreferenced vertices.
+
+    This is the explicit clean-up that :func:`validate_mesh` points to; nothing calls it silently
+    (the robust path of :meth:`pandas_nb.nn.model.PaNDaS.prepare_target` calls it on raw targets).
+
+    Args:
+        V: (n, 3) vertices; F: (m, 3) faces.
+        area_tol: faces with an area at most ``area_tol`` times the squared bounding-box diagonal
+            are dropped, as are faces that repeat a vertex index (:func:`degenerate_faces`);
+            ``None`` drops only the latter.
+        weld: if > 0, faces first refer to the first of the vertices that coincide up to ``weld``
+            times the bounding-box diagonal (:func:`weld_vertices`: patches exported separately),
+            so the others become unreferenced and are dropped.
 
     Returns:
         V2: (n2, 3) float64 kept vertices, in their original order.
@@ -311,6 +352,10 @@ def clean_mesh(V, F, area_tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray, n
         kept: (n2,) int64 indices of the kept vertices in the input (``V2 = V[kept]``).
     """
     V, F = as_mesh_arrays(V, F)
+    if weld > 0:
+        F = weld_vertices(V, weld)[F]
+    elif weld < 0:
+        raise ValueError(f"clean_mesh: weld must be >= 0, got {weld!r}")
     F = F[~degenerate_faces(V, F, area_tol)]
     if len(F) == 0:
         raise ValueError("clean_mesh: no face is left after dropping degenerate faces")

@@ -6,10 +6,14 @@ from pandas_nb.mesh import (
     check_same_connectivity,
     clean_mesh,
     connected_components,
+    face_areas,
+    face_edges,
+    face_normals,
     load_mesh,
     save_mesh,
     submesh,
     validate_mesh,
+    weld_vertices,
 )
 from pandas_nb.operators import icosphere
 
@@ -82,6 +86,49 @@ def test_clean_mesh_drops_degenerate_faces_and_unused_vertices():
     np.testing.assert_array_equal(Vc, V)
     np.testing.assert_array_equal(Fc, F)
     validate_mesh(Vc, Fc)
+
+
+def test_clean_mesh_welds_coinciding_vertices():
+    """Two patches exported separately (the seam's vertices doubled) weld back into the mesh,
+    against the mesh itself; ``area_tol=None`` keeps zero-area faces that repeat no index."""
+    V, F = tetrahedron()
+    n = len(V)
+    # face 3 refers to copies of its vertices (off by 1e-12 of the diagonal: within the tolerance)
+    V2 = np.vstack([V, V[F[3]] + 1e-12])
+    F2 = F.copy()
+    F2[3] = [n, n + 1, n + 2]
+    assert not validate_mesh(V2, F2).is_closed  # the copies open the seam
+    Vc, Fc, kept = clean_mesh(V2, F2, weld=1e-9)
+    assert kept.tolist() == list(range(n))
+    np.testing.assert_array_equal(Vc, V)
+    np.testing.assert_array_equal(Fc, F)
+    assert validate_mesh(Vc, Fc).is_closed
+    # copies farther apart than the tolerance stay apart
+    V3 = np.vstack([V, V[F[3]] + 1e-6])
+    assert len(clean_mesh(V3, F2, weld=1e-9)[0]) == n + 3
+    # welding can collapse a face: it is dropped as a repeated index
+    V4 = np.vstack([V, V[0] + 1e-12])
+    F4 = np.vstack([F, [[0, n, 1]]])
+    _, F4c, _ = clean_mesh(V4, F4, weld=1e-9)
+    np.testing.assert_array_equal(F4c, F)
+    # area_tol=None keeps a zero-area face (collinear vertices, no repeated index)
+    V5 = np.vstack([V, 0.5 * (V[0] + V[1])])
+    F5 = np.vstack([F, [[0, 1, n]]])
+    assert len(clean_mesh(V5, F5)[1]) == len(F) and len(clean_mesh(V5, F5, area_tol=None)[1]) == len(F) + 1
+    assert weld_vertices(V2, 1e-9).tolist() == list(range(n)) + F[3].tolist()
+    with pytest.raises(ValueError, match="weld"):
+        clean_mesh(V, F, weld=-1.0)
+
+
+def test_face_edges_areas_and_normals_agree():
+    V, F = tetrahedron()
+    E = face_edges(V, F)
+    assert E.shape == (len(F), 2, 3)
+    for j, (a, b, c) in enumerate(F):
+        np.testing.assert_array_equal(E[j], [V[b] - V[a], V[c] - V[a]])
+        cross = np.cross(V[b] - V[a], V[c] - V[a])
+        assert face_areas(V, F)[j] == pytest.approx(0.5 * np.linalg.norm(cross), rel=1e-15)
+        np.testing.assert_allclose(face_normals(V, F)[j], cross / np.linalg.norm(cross), rtol=1e-15)
 
 
 def test_check_same_connectivity():
