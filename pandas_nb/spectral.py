@@ -27,8 +27,7 @@ The magnitudes lose the relative sign between channels of one coefficient. The `
 descriptor (:func:`spectral_gram_descriptor`) keeps it: per eigenspace group, the channel Gram
 matrix ``mean_k p_k p_k^T`` is invariant to signs and to rotations inside the group, and its
 diagonal is the magnitude descriptor; it costs ``C (C + 1) / 2`` numbers per coefficient instead of
-``C``. (On the synthetic hand at 400 steps it reached 2.04% RMS/diag against 2.11% for the
-magnitudes; the ``cpu-fast`` preset uses it.)
+``C``. The ``cpu-fast`` preset uses it.
 
 **Spectral bands** (``"bands"``, :func:`spectral_band_descriptor`). Hard eigenvalue groups
 compare different modes once two near-degenerate eigenvalues swap between two triangulations of
@@ -62,30 +61,25 @@ at 0), or ``"rms"``, ``G_ij / sqrt((G_ii + G_jj) / 2 + delta^2)``, which also sc
 but is Lipschitz in the coefficients (slope at most about 2 everywhere) and whose diagonal is
 ``~sqrt(G_ii)``, the band's RMS coefficient.
 
-**Measured** (``benchmarks/bench_spectral_remesh.py``; code change from remeshing over code change
-between poses, the measure of ``tests/test_spectral.py``). Random ``cpu-fast`` models, the bent
-finger at icosphere level 2 against level 3 (3 seeds): mean pooling 0.086-0.103, max 0.044-0.070,
-``"signed"`` 0.52-0.67, ``"magnitude"`` 0.15-0.19, ``"gram"`` 0.10-0.20, ``"bands"`` (6 bands, 32
-eigenvectors) 0.046-0.082 with ``"sqrt"`` and 0.061-0.068 with ``"rms"`` (level 3 against 4: mean
-0.023-0.028, gram 0.065-0.090, bands 0.012-0.018). The hard groups are what loses: the high
-eigenvalues of the elongated finger shift and swap order between triangulations, so a group
-compares different modes; smooth bands remove that. Trained on 200 data_synth hands (batch 4,
-seed 0), the eight test poses against the same poses meshed with 3000 / 820 faces instead of
-1538: after 900 steps mean 0.073 / 0.124, gram 0.074 / 0.143, bands (rms) 0.033 / 0.066 with 6
-bands, 0.037 / 0.076 with 16, 0.046 / 0.102 with 32. The bands are the most robust code at every
-stage, but they learn slower: reconstruction RMS/diag after those 900 steps is 2.14% for gram
-against 4.03% (32 bands), 4.90% (16), 6.19% (6) and 6.39% for mean pooling. After 300 steps the
-signed square root made the 6-band code as fragile as the hard groups (0.109 / 0.171 against
-0.019 / 0.043 with ``"rms"``): its infinite slope at zero amplifies the noise of near-zero
-off-diagonal entries.
+How robust each descriptor is to remeshing, and what it costs in training, is measured by
+``benchmarks/bench_spectral_remesh.py`` (numbers in ``docs/measured.md``): smooth bands are the
+most robust code, hard eigenvalue groups the least, because the high eigenvalues of an elongated
+shape shift and swap order between triangulations and a group then compares different modes.
 
 ``"signed"`` is the paper's plain projection: the coefficients ``p_k`` as they are, with the
 canonical signs of :func:`pandas_nb.operators.eigenbasis`; it is invariant to neither the
 undecided signs nor eigenspace rotations and is there for ablations.
 
+**Classes.** Each descriptor is one small module (:class:`MagnitudeDescriptor`,
+:class:`GramDescriptor`, :class:`BandDescriptor`, :class:`SignedDescriptor`, registered in
+:data:`DESCRIPTORS` under the names above): ``forward(p (..., s, C), evals (..., s), area (...))``
+gives ``(..., out_dim)``. :class:`SpectralAggregator` computes the coefficients and hands them to
+its descriptor.
+
 The alternatives used in the ablations are :class:`MeanPool` (area-weighted mean of ``b``) and
 :class:`MaxPool` (channel-wise max over faces); both are invariant to everything above but
-cannot tell *where* on the surface a feature is.
+cannot tell *where* on the surface a feature is. :func:`make_aggregator` builds any of them
+from one set of settings (a configuration's).
 """
 
 from __future__ import annotations
@@ -94,10 +88,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .operators import vertex_to_face as face_values
-
 __all__ = [
-    "face_values",
     "eigenvalue_groups",
     "spectral_coefficients",
     "spectral_descriptor",
@@ -110,6 +101,11 @@ __all__ = [
     "spectral_band_descriptor",
     "DESCRIPTORS",
     "SCALINGS",
+    "MagnitudeDescriptor",
+    "GramDescriptor",
+    "BandDescriptor",
+    "SignedDescriptor",
+    "make_descriptor",
     "SpectralAggregator",
     "MeanPool",
     "MaxPool",
@@ -307,8 +303,125 @@ def spectral_band_descriptor(p: torch.Tensor, weights: torch.Tensor, sizes, scal
     return _upper(gram_scaling(G, scaling))
 
 
-DESCRIPTORS = ("magnitude", "gram", "bands", "signed")
 SCALINGS = ("sqrt", "rms")
+
+
+def _check_scaling(scaling: str, where: str) -> str:
+    if scaling not in SCALINGS:
+        raise ValueError(f"{where}: scaling must be one of {SCALINGS}, got {scaling!r}")
+    return scaling
+
+
+def _eigenvalue_group_ids(evals: torch.Tensor, rtol: float) -> np.ndarray:
+    """(..., s) :func:`eigenvalue_groups` of each row of ``evals (..., s)``."""
+    lam = evals.detach().cpu().numpy()
+    s = lam.shape[-1]
+    return np.stack([eigenvalue_groups(row, rtol) for row in lam.reshape(-1, s)]).reshape(lam.shape)
+
+
+class MagnitudeDescriptor(nn.Module):
+    """``"magnitude"``: :func:`spectral_descriptor` on groups of relative width ``degenerate_rtol``
+    (``out_dim = n_coeffs * channels``). ``forward(p (..., s, C), evals (..., s), area=None)``."""
+
+    OPTIONS = ("degenerate_rtol",)
+
+    def __init__(self, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3):
+        super().__init__()
+        self.degenerate_rtol = float(degenerate_rtol)
+        self.out_dim = int(n_coeffs) * int(channels)
+
+    def forward(self, p, evals, area=None):
+        return spectral_descriptor(p, _eigenvalue_group_ids(evals, self.degenerate_rtol)).flatten(-2)
+
+
+class GramDescriptor(nn.Module):
+    """``"gram"``: :func:`spectral_gram_descriptor` on the same groups, entries rescaled by
+    ``scaling`` (``out_dim = n_coeffs * C (C + 1) / 2``). ``forward(p, evals, area=None)``."""
+
+    OPTIONS = ("degenerate_rtol", "scaling")
+
+    def __init__(self, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3, scaling: str = "sqrt"):
+        super().__init__()
+        self.degenerate_rtol = float(degenerate_rtol)
+        self.scaling = _check_scaling(scaling, "GramDescriptor")
+        C = int(channels)
+        self.out_dim = int(n_coeffs) * C * (C + 1) // 2
+
+    def forward(self, p, evals, area=None):
+        groups = _eigenvalue_group_ids(evals, self.degenerate_rtol)
+        return spectral_gram_descriptor(p, groups, scaling=self.scaling).flatten(-2)
+
+
+class BandDescriptor(nn.Module):
+    """``"bands"``: :func:`spectral_band_descriptor` over ``n_bands`` windows centred on
+    ``[0, band_max]`` in sphere-equivalent degree (``band_max=None``: :func:`default_band_max`),
+    ``out_dim = n_bands * C (C + 1) / 2``. ``forward(p (..., s, C), evals (..., s), area (...))``:
+    ``area`` is the surface's total area (the degrees need it).
+
+    Raises ``ValueError`` when the bands (plus one band width) do not fit below the highest
+    sphere-equivalent degree that ``n_coeffs`` eigenvectors reach (Weyl: ``sqrt(n_coeffs) - 1``).
+    """
+
+    OPTIONS = ("n_bands", "band_max", "scaling")
+
+    def __init__(self, channels: int, n_coeffs: int, n_bands: int = 6, band_max: float | None = None,
+                 scaling: str = "sqrt"):
+        super().__init__()
+        self.n_bands = int(n_bands)
+        self.scaling = _check_scaling(scaling, "BandDescriptor")
+        self.band_max = default_band_max(n_coeffs, self.n_bands) if band_max is None else float(band_max)
+        _band_layout(self.n_bands, self.band_max)
+        top = np.sqrt(n_coeffs) - 1.0
+        if self.band_max * self.n_bands / (self.n_bands - 1) > top + 1e-9:
+            raise ValueError(
+                f"BandDescriptor: bands up to degree {self.band_max:g} (plus one band width) do not fit "
+                f"in {n_coeffs} eigenvectors, whose highest sphere-equivalent degree is about {top:.3g}; "
+                f"use band_max <= {default_band_max(n_coeffs, self.n_bands):.3g}, fewer bands or more "
+                "eigenvectors (n_spectral)")
+        self.register_buffer("band_sizes", torch.as_tensor(band_sizes(self.n_bands, self.band_max)), persistent=False)
+        C = int(channels)
+        self.out_dim = self.n_bands * C * (C + 1) // 2
+
+    def forward(self, p, evals, area):
+        f = sphere_degrees(evals.detach().to(p.dtype), area.detach().to(p.dtype))
+        W = band_weights(f, self.n_bands, self.band_max)
+        return spectral_band_descriptor(p, W, self.band_sizes, self.scaling).flatten(-2)
+
+
+class SignedDescriptor(nn.Module):
+    """``"signed"``: the coefficients as they are, with the eigenbasis's canonical signs (not
+    invariant; ablations). ``out_dim = n_coeffs * channels``. ``forward(p, evals=None, area=None)``."""
+
+    OPTIONS = ()
+
+    def __init__(self, channels: int, n_coeffs: int):
+        super().__init__()
+        self.out_dim = int(n_coeffs) * int(channels)
+
+    def forward(self, p, evals=None, area=None):
+        return p.flatten(-2)
+
+
+#: the spectral descriptors by their configuration name (``PaNDaSArchitecture.spectral_descriptor``)
+DESCRIPTORS: dict[str, type[nn.Module]] = {
+    "magnitude": MagnitudeDescriptor,
+    "gram": GramDescriptor,
+    "bands": BandDescriptor,
+    "signed": SignedDescriptor,
+}
+
+
+def make_descriptor(name: str, channels: int, n_coeffs: int, **options) -> nn.Module:
+    """The descriptor registered as ``name`` in :data:`DESCRIPTORS`, for ``channels`` features on
+    ``n_coeffs`` eigenvectors; ``options`` are its own settings (an option it does not take raises
+    ``ValueError``)."""
+    if name not in DESCRIPTORS:
+        raise ValueError(f"unknown spectral descriptor {name!r}; choose one of {tuple(DESCRIPTORS)}")
+    cls = DESCRIPTORS[name]
+    extra = sorted(set(options) - set(cls.OPTIONS))
+    if extra:
+        raise ValueError(f"the {name!r} descriptor takes no option {extra} (its options: {cls.OPTIONS})")
+    return cls(channels, n_coeffs, **options)
 
 
 class SpectralAggregator(nn.Module):
@@ -316,73 +429,42 @@ class SpectralAggregator(nn.Module):
     (a batch: a leading B on every argument and the result).
 
     Coefficients on the first ``n_coeffs`` eigenvectors (:func:`spectral_coefficients`) made
-    invariant by
+    invariant by ``descriptor``: a name of :data:`DESCRIPTORS` (built by :func:`make_descriptor`
+    with ``options``, e.g. ``degenerate_rtol``, ``n_bands``, ``band_max``, ``scaling``) or a
+    descriptor module. No parameters. Each descriptor class lists the options it takes in
+    ``OPTIONS``.
 
-    * ``descriptor="magnitude"``: :func:`spectral_descriptor` (``s * C`` numbers), groups of
-      relative width ``degenerate_rtol``;
-    * ``"gram"``: :func:`spectral_gram_descriptor` (``s * C (C + 1) / 2``), same groups;
-    * ``"bands"``: :func:`spectral_band_descriptor` (``n_bands * C (C + 1) / 2``) over windows
-      centred on ``[0, band_max]`` in sphere-equivalent degree (``band_max=None``:
-      :func:`default_band_max`);
-    * ``"signed"``: the plain coefficients with canonical signs (``s * C``; not invariant).
-
-    ``scaling`` (``"sqrt"`` or ``"rms"``, :func:`gram_scaling`) applies to ``"gram"`` and
-    ``"bands"``. No parameters.
+    Attributes:
+        n_coeffs: ``s``; descriptor: the descriptor module; out_dim: its output size.
     """
 
-    def __init__(self, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3, descriptor: str = "magnitude",
-                 n_bands: int = 6, band_max: float | None = None, scaling: str = "sqrt"):
+    def __init__(self, channels: int, n_coeffs: int, descriptor: str | nn.Module = "magnitude", **options):
         super().__init__()
         if n_coeffs < 1:
             raise ValueError(f"SpectralAggregator: n_coeffs must be >= 1, got {n_coeffs}")
-        if descriptor not in DESCRIPTORS:
-            raise ValueError(f"SpectralAggregator: descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
-        if scaling not in SCALINGS:
-            raise ValueError(f"SpectralAggregator: scaling must be one of {SCALINGS}, got {scaling!r}")
-        self.channels, self.n_coeffs, self.degenerate_rtol = int(channels), int(n_coeffs), float(degenerate_rtol)
-        self.descriptor, self.scaling = descriptor, scaling
-        C = self.channels
-        if descriptor == "bands":
-            self.n_bands = int(n_bands)
-            self.band_max = default_band_max(self.n_coeffs, self.n_bands) if band_max is None else float(band_max)
-            _band_layout(self.n_bands, self.band_max)
-            top = np.sqrt(self.n_coeffs) - 1.0
-            if self.band_max * self.n_bands / (self.n_bands - 1) > top + 1e-9:
-                raise ValueError(
-                    f"SpectralAggregator: bands up to degree {self.band_max:g} (plus one band width) do not fit "
-                    f"in {self.n_coeffs} eigenvectors, whose highest sphere-equivalent degree is about {top:.3g}; "
-                    f"use band_max <= {default_band_max(self.n_coeffs, self.n_bands):.3g}, fewer bands or more "
-                    "eigenvectors (n_spectral)")
-            self.register_buffer("band_sizes", torch.as_tensor(band_sizes(self.n_bands, self.band_max)),
-                                 persistent=False)
-            self.out_dim = self.n_bands * C * (C + 1) // 2
+        self.n_coeffs = int(n_coeffs)
+        if isinstance(descriptor, nn.Module):
+            if options:
+                raise ValueError(f"SpectralAggregator: options {sorted(options)} go with a descriptor name, "
+                                 "not a descriptor module")
+            self.descriptor = descriptor
         else:
-            per = C if descriptor in ("magnitude", "signed") else C * (C + 1) // 2
-            self.out_dim = per * self.n_coeffs
+            self.descriptor = make_descriptor(descriptor, channels, self.n_coeffs, **options)
+        self.out_dim = self.descriptor.out_dim
 
     def forward(self, b, face_areas, face_evecs, evals):
         s = self.n_coeffs
         if face_evecs.shape[-1] < s or evals.shape[-1] < s:
             raise ValueError(f"SpectralAggregator: needs {s} eigenvectors, the mesh context has {face_evecs.shape[-1]}")
         p = spectral_coefficients(b, face_areas, face_evecs[..., :s])
-        if self.descriptor == "signed":
-            return p.flatten(-2)
-        if self.descriptor == "bands":
-            f = sphere_degrees(evals[..., :s].detach().to(p.dtype), face_areas.detach().sum(-1).to(p.dtype))
-            W = band_weights(f, self.n_bands, self.band_max)
-            return spectral_band_descriptor(p, W, self.band_sizes, self.scaling).flatten(-2)
-        lam = evals[..., :s].detach().cpu().numpy()
-        groups = np.stack([eigenvalue_groups(row, self.degenerate_rtol) for row in lam.reshape(-1, s)]).reshape(lam.shape)
-        if self.descriptor == "gram":
-            return spectral_gram_descriptor(p, groups, scaling=self.scaling).flatten(-2)
-        return spectral_descriptor(p, groups).flatten(-2)
+        return self.descriptor(p, evals[..., :s], face_areas.sum(-1))
 
 
 class MeanPool(nn.Module):
-    """Ablation: ``(C,)`` area-weighted mean of ``b (m, C)`` (same ``forward`` signature, batches too)."""
+    """Ablation: ``(C,)`` area-weighted mean of ``b (m, C)``; ``forward(b, face_areas, face_evecs=None,
+    evals=None)`` (the aggregators' signature; batches too)."""
 
-    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0, descriptor: str = "magnitude",
-                 **unused):
+    def __init__(self, channels: int):
         super().__init__()
         self.channels = self.out_dim = int(channels)
 
@@ -391,10 +473,10 @@ class MeanPool(nn.Module):
 
 
 class MaxPool(nn.Module):
-    """Ablation: ``(C,)`` channel-wise maximum of ``b (m, C)`` over faces (same ``forward`` signature, batches too)."""
+    """Ablation: ``(C,)`` channel-wise maximum of ``b (m, C)`` over faces; ``forward(b, face_areas=None,
+    face_evecs=None, evals=None)`` (the aggregators' signature; batches too)."""
 
-    def __init__(self, channels: int, n_coeffs: int = 0, degenerate_rtol: float = 0.0, descriptor: str = "magnitude",
-                 **unused):
+    def __init__(self, channels: int):
         super().__init__()
         self.channels = self.out_dim = int(channels)
 
@@ -405,13 +487,21 @@ class MaxPool(nn.Module):
 AGGREGATORS = {"spectral": SpectralAggregator, "mean": MeanPool, "max": MaxPool}
 
 
-def make_aggregator(name: str, channels: int, n_coeffs: int, degenerate_rtol: float = 1e-3,
-                    descriptor: str = "magnitude", **options) -> nn.Module:
-    """The aggregator called ``name`` (one of :data:`AGGREGATORS`); ``descriptor`` and ``options``
-    (``n_bands``, ``band_max``, ``scaling``) apply to ``"spectral"``."""
+def make_aggregator(name: str, channels: int, n_coeffs: int, descriptor: str = "magnitude", **settings) -> nn.Module:
+    """The aggregator called ``name`` (one of :data:`AGGREGATORS`) from one set of settings.
+
+    ``"spectral"`` gets ``n_coeffs``, ``descriptor`` and those of ``settings`` (``degenerate_rtol``,
+    ``n_bands``, ``band_max``, ``scaling``) that its descriptor takes; ``"mean"`` and ``"max"``
+    get ``channels`` only. So one configuration builds any of them.
+    """
     if name not in AGGREGATORS:
         raise ValueError(f"unknown aggregator {name!r}; choose one of {sorted(AGGREGATORS)}")
-    return AGGREGATORS[name](channels, n_coeffs, degenerate_rtol, descriptor, **options)
+    if name != "spectral":
+        return AGGREGATORS[name](channels)
+    if descriptor not in DESCRIPTORS:
+        raise ValueError(f"unknown spectral descriptor {descriptor!r}; choose one of {tuple(DESCRIPTORS)}")
+    own = {k: v for k, v in settings.items() if k in DESCRIPTORS[descriptor].OPTIONS}
+    return SpectralAggregator(channels, n_coeffs, descriptor, **own)
 
 
 # ------------------------------------------------------------- hand-made features, measurements

@@ -5,10 +5,14 @@ import numpy as np
 import pytest
 import torch
 
-from pandas_nb.nn import PaNDaS, PaNDaSConfig
-from pandas_nb.operators import compute_eigenbasis, face_areas, icosphere
-from pandas_nb.spectral import (MaxPool, MeanPool, SpectralAggregator, band_sizes, band_weights,
-                                default_band_max, eigenvalue_groups, face_values, gram_scaling,
+from pandas_nb.config import PaNDaSConfig
+from pandas_nb.mesh import face_areas
+from pandas_nb.nn import PaNDaS
+from pandas_nb.operators import compute_eigenbasis, icosphere
+from pandas_nb.operators import vertex_to_face as face_values
+from pandas_nb.spectral import (DESCRIPTORS, BandDescriptor, GramDescriptor, MagnitudeDescriptor, MaxPool, MeanPool,
+                                SignedDescriptor, SpectralAggregator, band_sizes, band_weights, make_descriptor,
+                                default_band_max, eigenvalue_groups, gram_scaling,
                                 make_aggregator, spectral_band_descriptor, spectral_coefficients,
                                 spectral_descriptor, spectral_gram_descriptor, sphere_degrees)
 
@@ -148,26 +152,27 @@ def test_band_descriptor_matches_a_loop_reference(sphere2):
     agg = SpectralAggregator(3, 16, descriptor="bands", n_bands=4)
     out = agg(b, A, fe, evals)
     assert out.shape == (4 * 6,) and agg.out_dim == 24
+    band_max = agg.descriptor.band_max
     p = spectral_coefficients(b, A, fe).numpy()
     f = np.sqrt(eb.evals.clip(0) * float(A.sum()) / (4 * np.pi) + 0.25) - 0.5
-    centres, sigma = np.linspace(0, agg.band_max, 4), agg.band_max / 3
+    centres, sigma = np.linspace(0, band_max, 4), band_max / 3
     x = np.clip((f[-1] - f) / sigma, 0, 1)
     iu = np.triu_indices(3)
     for band, c in enumerate(centres):
         G = sum(np.exp(-0.5 * ((f[k] - c) / sigma) ** 2) * x[k] ** 2 * (3 - 2 * x[k]) * np.outer(p[k], p[k])
-                for k in range(16)) / band_sizes(4, agg.band_max)[band]
+                for k in range(16)) / band_sizes(4, band_max)[band]
         want = np.sign(G[iu]) * (np.sqrt(np.abs(G[iu]) + 1e-6) - 1e-3)
         np.testing.assert_allclose(out.numpy()[6 * band:6 * band + 6], want, rtol=1e-9, atol=1e-12)
     # constant features c give p_0 = c and (up to the face quadrature) nothing else, so every band
     # holds w_b(0) c c^T / n_b: the mean-pool information, in band 0 with weight 1
     c = np.array([0.7, -0.3, 1.2])
     p_const = spectral_coefficients(torch.as_tensor(np.tile(c, (len(F), 1))), A, fe)
-    W = band_weights(sphere_degrees(evals, A.sum()), 4, agg.band_max)
+    W = band_weights(sphere_degrees(evals, A.sum()), 4, band_max)
     assert float(W[0, 0]) == 1.0
-    D = spectral_band_descriptor(p_const, W, band_sizes(4, agg.band_max), "rms")
+    D = spectral_band_descriptor(p_const, W, band_sizes(4, band_max), "rms")
     K = np.outer(c, c) / np.sqrt(0.5 * (c[:, None] ** 2 + c[None, :] ** 2))
     for band in range(4):
-        alpha = float(W[0, band]) / band_sizes(4, agg.band_max)[band]
+        alpha = float(W[0, band]) / band_sizes(4, band_max)[band]
         np.testing.assert_allclose(D[band].numpy(), np.sqrt(alpha) * K[iu], rtol=2e-2, atol=1e-4)
 
 
@@ -217,7 +222,7 @@ def test_bands_are_continuous_across_an_eigenvalue_crossing():
         bands = SpectralAggregator(3, 16, descriptor="bands", scaling=scaling)
         j = [jump(bands, d) for d in (0.02, 0.005)]
         assert j[0] < 0.1 and j[1] < 0.35 * j[0], j  # shrinks linearly with d (0.047, 0.012 measured)
-    for agg in (SpectralAggregator(3, 16, descriptor="gram"), SpectralAggregator(3, 16, 1e-3),
+    for agg in (SpectralAggregator(3, 16, descriptor="gram"), SpectralAggregator(3, 16, degenerate_rtol=1e-3),
                 SpectralAggregator(3, 16, descriptor="signed")):
         assert jump(agg, 0.005) > 1.0  # 1.37-1.40 measured
 
@@ -253,7 +258,7 @@ def test_pooling_alternatives(sphere2):
     # batched forms agree with single calls
     bb = torch.stack([b, 2 * b])
     torch.testing.assert_close(MeanPool(5)(bb, torch.stack([A, A]))[1], 2 * mean)
-    agg = SpectralAggregator(5, 16, 1e-6)
+    agg = SpectralAggregator(5, 16, degenerate_rtol=1e-6)
     ev = torch.as_tensor(eb.evals)
     out = agg(bb, torch.stack([A, A]), torch.stack([fe, fe]), torch.stack([ev, ev]))
     torch.testing.assert_close(out[0], agg(b, A, fe, ev))
@@ -360,3 +365,38 @@ def test_remesh_ratio():
         remesh_ratio(ref, ref, [ref, ref])
     with pytest.raises(ValueError, match="one d"):
         remesh_ratio(ref, ref[:2], others)
+
+
+def test_descriptor_registry_one_class_per_name(sphere2):
+    """Each configuration name builds its class, which computes the descriptor function of the
+    module on the coefficients; options go only to the classes that take them."""
+    V, F, eb, A, fe = sphere2
+    b = torch.as_tensor(np.random.default_rng(8).normal(size=(len(F), 3)))
+    evals = torch.as_tensor(eb.evals)
+    p = spectral_coefficients(b, A, fe)
+    groups = eigenvalue_groups(eb.evals, 1e-3)
+    assert list(DESCRIPTORS) == ["magnitude", "gram", "bands", "signed"]
+    classes = {"magnitude": MagnitudeDescriptor, "gram": GramDescriptor, "bands": BandDescriptor,
+               "signed": SignedDescriptor}
+    want = {"magnitude": spectral_descriptor(p, groups).flatten(), "gram": spectral_gram_descriptor(p, groups).flatten(),
+            "signed": p.flatten()}
+    for name, cls in classes.items():
+        desc = make_descriptor(name, 3, 16)
+        assert type(desc) is cls and DESCRIPTORS[name] is cls
+        out = SpectralAggregator(3, 16, descriptor=name)(b, A, fe, evals)
+        assert out.shape == (desc.out_dim,)
+        torch.testing.assert_close(desc(p, evals, A.sum()), out, rtol=0, atol=0)
+        if name in want:
+            torch.testing.assert_close(out, want[name], rtol=0, atol=0)
+        # a descriptor module can be given instead of its name
+        torch.testing.assert_close(SpectralAggregator(3, 16, descriptor=desc)(b, A, fe, evals), out, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="takes no option"):
+        make_descriptor("magnitude", 3, 16, n_bands=4)
+    with pytest.raises(ValueError, match="scaling"):
+        make_descriptor("gram", 3, 16, scaling="cube")
+    # one set of settings builds any aggregator: each class gets what it takes
+    settings = dict(degenerate_rtol=1e-3, n_bands=4, band_max=None, scaling="rms")
+    for name, desc, size in [("spectral", "magnitude", 48), ("spectral", "bands", 24), ("mean", "gram", 3),
+                             ("max", "bands", 3)]:
+        assert make_aggregator(name, 3, 16, desc, **settings).out_dim == size
+    assert make_aggregator("spectral", 3, 16, "bands", **settings).descriptor.scaling == "rms"

@@ -4,7 +4,8 @@
   outputs at faces, run on the source S: ``u (m, l)``;
 * the global encoder ``f`` (:class:`GlobalEncoder`) runs a second DiffusionNet on the target T,
   aggregates its per-face features ``b (m, C)`` with the spectral aggregator (or a pooling
-  alternative, :mod:`pandas_nb.spectral`) and maps the result linearly to ``z(T)`` in ``R^r``.
+  alternative, :mod:`pandas_nb.spectral`, built by the model from its configuration) and maps the
+  result linearly to ``z(T)`` in ``R^r``.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from ..spectral import make_aggregator
 from .diffusion_net import DiffusionNet, DiffusionTensors
 
 __all__ = ["LocalFeatureNet", "GlobalEncoder"]
@@ -26,19 +26,19 @@ class LocalFeatureNet(DiffusionNet):
 
 
 class GlobalEncoder(nn.Module):
-    """``f``: per-face DiffusionNet features, an aggregator, then ``Linear(out_dim, code_dim)``.
+    """``f``: per-face DiffusionNet features, an aggregator, then ``Linear(aggregate.out_dim, code_dim)``.
 
     ``forward(x (n, c_in), ops, face_areas (m,), face_evecs (m, s'), evals (s',)) -> (code_dim,)``
-    with ``s' >= n_coeffs`` for the spectral aggregator; ``aggregator_options`` (``n_bands``,
-    ``band_max``, ``scaling``) go to :func:`pandas_nb.spectral.make_aggregator`.
+    (a batch: a leading B on every argument). ``aggregate`` is one of the modules of
+    :mod:`pandas_nb.spectral` (:func:`~pandas_nb.spectral.make_aggregator`) for ``channels``
+    features; the spectral one needs ``s'`` at least its ``n_coeffs``.
     """
 
-    def __init__(self, c_in: int, channels: int, code_dim: int, width: int = 128, n_blocks: int = 4,
-                 aggregator: str = "spectral", n_coeffs: int = 32, degenerate_rtol: float = 1e-3,
-                 dropout: float = 0.0, descriptor: str = "magnitude", **aggregator_options):
+    def __init__(self, c_in: int, channels: int, code_dim: int, aggregate: nn.Module, width: int = 128,
+                 n_blocks: int = 4, dropout: float = 0.0):
         super().__init__()
         self.features = DiffusionNet(c_in, channels, width, n_blocks, outputs_at="faces", dropout=dropout)
-        self.aggregate = make_aggregator(aggregator, channels, n_coeffs, degenerate_rtol, descriptor, **aggregator_options)
+        self.aggregate = aggregate
         self.linear = nn.Linear(self.aggregate.out_dim, code_dim)
 
     def forward(self, x: torch.Tensor, ops: DiffusionTensors, face_areas: torch.Tensor,
