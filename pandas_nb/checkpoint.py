@@ -6,7 +6,10 @@ A checkpoint is a ``torch.save`` of plain containers, read back with
 - ``format`` (:data:`CHECKPOINT_FORMAT`), ``version`` (:data:`CHECKPOINT_VERSION`);
 - ``model_kind``: which model family the weights belong to (:data:`MODEL_KINDS`; a file without
   it is a ``"pandas"`` model);
-- ``model_config``, ``train_config``, ``data``, ``metrics``, ``curves``: JSON strings;
+- ``model_config``, ``train_config``, ``data``, ``metrics``, ``curves``: JSON strings. The model
+  configuration is its ``to_dict()``, one dict per part (``{"arch": {...}, "loss": {...}, ...}``);
+  a file written before the parts existed (every shipped one) holds the flat dict of the
+  settings, which :func:`model_config_from_dict` reads as well;
 - ``state_dict`` (float tensors stored as float32), ``optimizer``, ``step``, ``torch_version``.
 
 Names: a shipped checkpoint is ``pandas_nb/checkpoints/<name>.pt`` (:data:`CHECKPOINT_DIR`,
@@ -20,13 +23,16 @@ training loop, so that evaluation and inference need no training code.
 
 >>> sorted(SHIPPED)
 ['body', 'face', 'hand', 'ict_face']
->>> type(build_model({"width": 8, "n_blocks": 1, "k_eig": 8, "local_dim": 8, "code_dim": 4,
-...                   "n_spectral": 4, "encoder_channels": 4, "gen_width": 8})).__name__
+>>> type(build_model({"arch": {"width": 8, "n_blocks": 1, "k_eig": 8, "local_dim": 8, "code_dim": 4,
+...                            "n_spectral": 4, "encoder_channels": 4, "gen_width": 8}})).__name__
 'PaNDaS'
+>>> model_config_from_dict({"width": 8, "lambda_n": 0.0}).arch.width   # a flat (old) dict
+8
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -35,7 +41,8 @@ from .config import TrainConfig
 
 __all__ = [
     "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "CHECKPOINT_DIR", "SHIPPED", "MODEL_KINDS",
-    "available", "pretrained", "resolve_checkpoint", "build_model", "model_kind", "config_kind",
+    "available", "pretrained", "resolve_checkpoint", "kind_classes", "model_config_from_dict", "build_model",
+    "model_kind", "config_kind",
     "save_checkpoint", "read_checkpoint", "model_from_checkpoint", "load_checkpoint",
 ]
 
@@ -48,7 +55,8 @@ SHIPPED = ("hand", "body", "face", "ict_face")
 #: Folder of the packaged checkpoints.
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 
-#: model kinds a checkpoint can hold: name -> (module, config class, model class), imported on use
+#: model kinds a checkpoint can hold: name -> (module of the model, name of its config class in
+#: :mod:`pandas_nb.config`, name of the model class in that module), imported on use
 MODEL_KINDS: dict[str, tuple[str, str, str]] = {
     "pandas": ("pandas_nb.nn.model", "PaNDaSConfig", "PaNDaS"),
     "njf": ("pandas_nb.nn.njf", "NJFConfig", "NJF"),
@@ -125,14 +133,34 @@ def resolve_checkpoint(spec: str | os.PathLike, checkpoint_dir: str | os.PathLik
 # ------------------------------------------------------------------------------------ models
 
 
-def _kind_classes(kind: str):
+def kind_classes(kind: str) -> tuple[type, type]:
+    """``(config class, model class)`` of a model kind (:data:`MODEL_KINDS`); ``ValueError`` for an unknown kind."""
     if kind not in MODEL_KINDS:
         raise ValueError(f"unknown model kind {kind!r}; known kinds: {sorted(MODEL_KINDS)}")
     import importlib
 
+    from . import config
+
     module, config_name, model_name = MODEL_KINDS[kind]
-    mod = importlib.import_module(module)
-    return getattr(mod, config_name), getattr(mod, model_name)
+    return getattr(config, config_name), getattr(importlib.import_module(module), model_name)
+
+
+def model_config_from_dict(d: dict, kind: str = "pandas"):
+    """The configuration of a model kind from its stored dict.
+
+    Reads both forms: the configuration's ``to_dict()`` (one dict per part, ``{"arch": {...},
+    "loss": {...}, ...}``) and the flat dict of settings that checkpoints written before the parts
+    existed hold (``{"width": 64, "lambda_n": 1e-4, ...}``; every setting keeps its name and
+    meaning, so it is given by name).
+
+    Raises:
+        ValueError: unknown kind, parts or settings.
+    """
+    config_cls, _ = kind_classes(kind)
+    parts = {f.name for f in dataclasses.fields(config_cls)}
+    if set(d) & parts:
+        return config_cls.from_dict(d)
+    return config_cls(**d)
 
 
 def build_model(model_config, kind: str = "pandas"):
@@ -140,15 +168,16 @@ def build_model(model_config, kind: str = "pandas"):
 
     Args:
         model_config: the kind's config object (e.g. :class:`pandas_nb.config.PaNDaSConfig`) or
-            its ``to_dict()`` form.
+            a dict (its ``to_dict()`` form, or the flat form of older files:
+            :func:`model_config_from_dict`).
         kind: model family, ``"pandas"`` by default.
 
     Raises:
         ValueError: unknown kind, or a config that is neither (unknown settings, wrong class).
     """
-    config_cls, model_cls = _kind_classes(kind)
+    config_cls, model_cls = kind_classes(kind)
     if isinstance(model_config, dict):
-        model_config = config_cls.from_dict(model_config)
+        model_config = model_config_from_dict(model_config, kind)
     if not isinstance(model_config, config_cls):
         raise ValueError(f"a {kind!r} model needs a {config_cls.__name__} or a dict, got {type(model_config).__name__}")
     return model_cls(model_config)
@@ -157,7 +186,7 @@ def build_model(model_config, kind: str = "pandas"):
 def config_kind(model_config) -> str:
     """The :data:`MODEL_KINDS` name whose config class ``model_config`` is (``ValueError`` otherwise)."""
     for kind in MODEL_KINDS:
-        if type(model_config) is _kind_classes(kind)[0]:
+        if type(model_config) is kind_classes(kind)[0]:
             return kind
     raise ValueError(f"no model kind has the config class {type(model_config).__name__}; known kinds: {sorted(MODEL_KINDS)}")
 
@@ -165,7 +194,7 @@ def config_kind(model_config) -> str:
 def model_kind(model) -> str:
     """The :data:`MODEL_KINDS` name of ``model``'s class (``ValueError`` for another class)."""
     for kind in MODEL_KINDS:
-        if type(model) is _kind_classes(kind)[1]:
+        if type(model) is kind_classes(kind)[1]:
             return kind
     raise ValueError(f"no checkpoint model kind for {type(model).__name__}; known kinds: {sorted(MODEL_KINDS)}")
 
@@ -218,7 +247,7 @@ def read_checkpoint(path_or_name, map_location="cpu") -> dict:
 
     Returns:
         dict with ``model_kind`` (str), ``model_config`` (the kind's config object, e.g.
-        :class:`~pandas_nb.config.PaNDaSConfig`), ``train_config``
+        :class:`~pandas_nb.config.PaNDaSConfig`, from either stored form), ``train_config``
         (:class:`~pandas_nb.config.TrainConfig`), ``data``, ``metrics``, ``curves`` (dicts),
         ``state_dict``, ``optimizer``, ``step``, ``path``.
 
@@ -244,8 +273,7 @@ def read_checkpoint(path_or_name, map_location="cpu") -> dict:
     out = dict(raw)
     out["model_kind"] = kind = raw.get("model_kind", "pandas")
     try:
-        config_cls, _ = _kind_classes(kind)
-        out["model_config"] = config_cls.from_dict(json.loads(raw["model_config"]))
+        out["model_config"] = model_config_from_dict(json.loads(raw["model_config"]), kind)
         out["train_config"] = TrainConfig.from_dict(json.loads(raw["train_config"]))
         for k in ("data", "metrics", "curves"):
             out[k] = json.loads(raw[k])

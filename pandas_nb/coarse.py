@@ -131,18 +131,18 @@ def train_coarse(data, out=None, model_config: PaNDaSConfig | None = None, train
     cfg = model_config or PaNDaSConfig.preset("cpu-fast")
     if resume is not None:
         cfg = read_checkpoint(resume)["model_config"]
-        k = cfg.encode_faces
+        k = cfg.resolution.encode_faces
     elif encode_faces is not None:
         k = int(encode_faces)
     else:
-        k = cfg.encode_faces or default_encode_faces(len(ds.F))
+        k = cfg.resolution.encode_faces or default_encode_faces(len(ds.F))
     if k == 0 or len(ds.F) <= k:
-        if resume is None and cfg.encode_faces != 0:
+        if resume is None and cfg.resolution.encode_faces != 0:
             cfg = dataclasses.replace(cfg, encode_faces=0)
         return train(ds, out, None if resume is not None else cfg, train_config, resume=resume, progress=progress,
                      cache_dir=cache_dir, stop_after=stop_after)
     t0 = time.perf_counter()
-    R = coarse_map(ds.V[ds.source_index], ds.F, k, cfg.decimation)
+    R = coarse_map(ds.V[ds.source_index], ds.F, k, cfg.resolution.decimation)
     cds = coarse_dataset(ds, R)
     seconds = time.perf_counter() - t0
     if resume is None:
@@ -210,7 +210,7 @@ def evaluate_full_resolution(model, data, indices, cache_dir=None) -> dict:
     R = model.coarse_map(ctx_S)
     if R is None:
         raise ValueError(f"evaluate_full_resolution: the model encodes meshes of {len(ds.F)} faces as they are "
-                         f"(config.encode_faces = {model.config.encode_faces}); nothing is coarse")
+                         f"(config.resolution.encode_faces = {model.config.resolution.encode_faces}); nothing is coarse")
     ctx_Sc = model.encoding_context(ctx_S)
     u_full = model.local_features(ctx_S)
     u_coarse = model.local_features(ctx_Sc)
@@ -238,7 +238,7 @@ def evaluate_full_resolution(model, data, indices, cache_dir=None) -> dict:
             "ratio_full_over_coarse": full["rms_over_diag_mean"] / coarse["rms_over_diag_mean"],
             "identity_rms_over_diag_mean": float(np.mean(errs["identity"])),
             "identity_coarse_rms_over_diag_mean": float(np.mean(errs["identity_coarse"])),
-            "local_features_at": model.config.local_features_at}
+            "local_features_at": model.config.resolution.local_features_at}
 
 
 @torch.no_grad()
@@ -339,12 +339,12 @@ def checkpoint_scores(model, data, cache_dir=None) -> dict:
     full = {"random_poses": ev(rand) if sym else whole}
     if sym:
         full["symmetric_targets"] = ev(sym)
-    kept = model.config.local_features_at
-    model.config.local_features_at = "coarse" if kept == "fine" else "fine"
+    kept = model.config.resolution.local_features_at
+    model.config.resolution.local_features_at = "coarse" if kept == "fine" else "fine"
     try:
-        full[f"{model.config.local_features_at}_features"] = ev(rand)
+        full[f"{model.config.resolution.local_features_at}_features"] = ev(rand)
     finally:
-        model.config.local_features_at = kept
+        model.config.resolution.local_features_at = kept
     out = {"test": {"n": whole["n"], **whole["full"]}, "test_coarse": {"n": whole["n"], **whole["coarse"]},
            "full_resolution": full}
     if ds.partials:

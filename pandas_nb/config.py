@@ -1,14 +1,32 @@
-"""Configurations: the model's architecture and loss (:class:`PaNDaSConfig`, :data:`PRESETS`), the
-NJF-style baseline's (:class:`NJFConfig`, :data:`NJF_PRESETS`) and the optimisation
+"""Configurations: the models' settings in parts (:class:`PaNDaSConfig`, :data:`PRESETS`; the
+NJF-style baseline's :class:`NJFConfig`, :data:`NJF_PRESETS`) and the optimisation
 (:class:`TrainConfig`).
 
-Plain dataclasses that round-trip through JSON (``to_dict`` / ``from_dict``); every checkpoint
-stores both (:mod:`pandas_nb.checkpoint`). They sit below the model, the training loop and the
-checkpoint code, which all import them (``pandas_nb.nn.model`` and ``pandas_nb.train`` re-export
-them under their old names).
+A model configuration is composed of parts, each a plain dataclass with its own validation:
+
+* ``arch``: the networks (:class:`PaNDaSArchitecture`, :class:`NJFArchitecture`), including the
+  length unit ``coord_scale`` in which they see coordinates;
+* ``loss``: the weights of the loss terms (:class:`LossConfig`, the same part for both models);
+* ``resolution``: PaNDaS only, the resolution at which large meshes are encoded
+  (:class:`ResolutionConfig`).
+
+Every setting has a name that is unique across the parts, so a setting can also be given and
+read by its name on the whole configuration: ``PaNDaSConfig(code_dim=16)``,
+``PaNDaSConfig.preset("tiny", lambda_n=0.0)``, ``dataclasses.replace(config, coord_scale=2.0)``
+and ``config.code_dim`` (which is ``config.arch.code_dim``; assigning ``config.code_dim`` sets
+the part's field). The presets are such named settings.
+
+All of them round-trip through JSON (``to_dict`` / ``from_dict``; a model configuration's dict
+holds one dict per part); every checkpoint stores both the model's and the optimisation's
+(:mod:`pandas_nb.checkpoint`, which also reads the flat dicts written before the parts existed).
 
 >>> PaNDaSConfig.preset("tiny").code_dim
 8
+>>> cfg = PaNDaSConfig.preset("tiny", lambda_n=0.0)
+>>> cfg.loss.lambda_n, sorted(cfg.to_dict())
+(0.0, ['arch', 'loss', 'resolution'])
+>>> PaNDaSConfig.from_dict(cfg.to_dict()) == cfg
+True
 >>> TrainConfig.from_dict(TrainConfig(steps=10).to_dict()).steps
 10
 """
@@ -18,17 +36,30 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["PaNDaSConfig", "PRESETS", "NJFConfig", "NJF_PRESETS", "TrainConfig"]
+__all__ = ["PaNDaSArchitecture", "NJFArchitecture", "LossConfig", "ResolutionConfig", "ComposedConfig",
+           "PaNDaSConfig", "PRESETS", "NJFConfig", "NJF_PRESETS", "TrainConfig"]
+
+
+def _check_positive_ints(obj, names) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive integer, got {v!r}")
+
+
+def _check_known(cls, d: dict, where: str) -> None:
+    unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ValueError(f"{where}: unknown settings {unknown}")
 
 
 @dataclass
-class PaNDaSConfig:
-    """Architecture and loss settings (JSON-able; stored in every checkpoint).
-
-    Defaults are the authors' settings; :meth:`preset` gives smaller ones.
+class PaNDaSArchitecture:
+    """The networks of PaNDaS (defaults: the authors' settings).
 
     Attributes:
         width: DiffusionNet ``C_width`` (both networks).
@@ -44,31 +75,17 @@ class PaNDaSConfig:
         spectral_descriptor: ``"magnitude"`` (per-coefficient group RMS), ``"gram"`` (per-group
             channel Gram matrix, keeps relative signs), ``"bands"`` (channel Gram matrices over
             smooth windows of the spectrum) or ``"signed"`` (the paper's plain coefficients with
-            canonical signs, for ablations), see :mod:`pandas_nb.spectral`.
+            canonical signs, for ablations): one class each, :data:`pandas_nb.spectral.DESCRIPTORS`.
         spectral_bands: number of windows of the ``"bands"`` descriptor.
         spectral_band_max: centre of its last window, in sphere-equivalent degree (``None``: the
             widest that ``n_spectral`` eigenvectors hold, :func:`pandas_nb.spectral.default_band_max`).
         spectral_scaling: ``"sqrt"`` (signed square root) or ``"rms"`` (Lipschitz) rescaling of
             the Gram entries of ``"gram"`` and ``"bands"`` (:func:`pandas_nb.spectral.gram_scaling`).
         degenerate_rtol: relative eigenvalue gap under which eigenvectors are pooled as one
-            eigenspace by the spectral aggregator (see :mod:`pandas_nb.spectral`).
-        lambda_n: weight of the normal term of the loss (:func:`pandas_nb.losses.pandas_loss`),
-            relative to a vertex term in units of ``coord_scale``: the paper's weight on raw
-            coordinates is ``lambda_n * coord_scale**2`` (see :mod:`pandas_nb.losses`).
-        lambda_j: weight of the optional tangent Jacobian term of the loss (0: the paper's loss).
+            eigenspace by the ``"magnitude"`` and ``"gram"`` descriptors (see :mod:`pandas_nb.spectral`).
+        dropout: dropout probability inside DiffusionNet blocks.
         coord_scale: length unit of the network inputs and of the loss (training sets it to the
             source's bounding-box diagonal; 1.0 means raw coordinates).
-        dropout: dropout probability inside DiffusionNet blocks.
-        encode_faces: resolution of the encoder (:mod:`pandas_nb.resolution`). 0: every mesh is
-            encoded as it is. ``k > 0``: a mesh with more than ``k`` faces is decimated to at most
-            ``k`` faces (the rule ``decimation``) and the global encoder sees that coarse mesh;
-            every mesh of the same connectivity is carried to it by the same barycentric map.
-            Training on a large mesh sets it to the coarse face count it trained at.
-        decimation: the rule of that decimation, one of :data:`pandas_nb.resolution.DECIMATORS`.
-        local_features_at: where ``u = g(S)`` is computed for a source above ``encode_faces``:
-            ``"fine"`` on the source itself, ``"coarse"`` on its coarse mesh, each fine face
-            taking the features of the coarse face it lies on. The Poisson solve is always on
-            the source itself.
     """
 
     width: int = 128
@@ -87,72 +104,195 @@ class PaNDaSConfig:
     spectral_band_max: float | None = None
     spectral_scaling: str = "sqrt"
     degenerate_rtol: float = 1e-3
+    dropout: float = 0.0
+    coord_scale: float = 1.0
+
+    def __post_init__(self):
+        from .spectral import AGGREGATORS, DESCRIPTORS, SCALINGS  # torch only when a config is built
+
+        _check_positive_ints(self, ("width", "n_blocks", "k_eig", "local_dim", "encoder_channels", "n_spectral",
+                                    "code_dim", "gen_width", "gen_layers", "gen_groups", "spectral_bands"))
+        if self.aggregator not in AGGREGATORS:
+            raise ValueError(f"PaNDaSArchitecture.aggregator must be one of {sorted(AGGREGATORS)}, got {self.aggregator!r}")
+        if self.spectral_descriptor not in DESCRIPTORS:
+            raise ValueError(f"PaNDaSArchitecture.spectral_descriptor must be one of {tuple(DESCRIPTORS)}, "
+                             f"got {self.spectral_descriptor!r}")
+        if self.spectral_scaling not in SCALINGS:
+            raise ValueError(f"PaNDaSArchitecture.spectral_scaling must be one of {SCALINGS}, got {self.spectral_scaling!r}")
+        if self.spectral_band_max is not None and not self.spectral_band_max > 0:
+            raise ValueError(f"PaNDaSArchitecture.spectral_band_max must be > 0 or None, got {self.spectral_band_max!r}")
+        if self.gen_width % self.gen_groups:
+            raise ValueError(f"PaNDaSArchitecture.gen_width ({self.gen_width}) must be divisible by gen_groups "
+                             f"({self.gen_groups})")
+        if not self.coord_scale > 0:
+            raise ValueError(f"PaNDaSArchitecture.coord_scale must be > 0, got {self.coord_scale!r}")
+        if self.degenerate_rtol < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("PaNDaSArchitecture: degenerate_rtol must be >= 0 and dropout in [0, 1)")
+
+    @property
+    def n_eigenpairs(self) -> int:
+        """Eigenpairs a mesh context must hold: ``max(k_eig, n_spectral)``."""
+        return max(self.k_eig, self.n_spectral)
+
+
+@dataclass
+class NJFArchitecture:
+    """The networks of the NJF-style baseline (:class:`pandas_nb.nn.njf.NJF`).
+
+    Attributes:
+        point_width, point_layers: the PointNet encoder of the target, ``point_layers x
+            (Linear(point_width), ReLU)`` on each face's centroid and normal, then a max over faces.
+        code_dim: size of the target's code ``z_T``.
+        gen_width, gen_layers, gen_groups: the Jacobian MLP, as in :class:`PaNDaSArchitecture`.
+        coord_scale: length unit of the network inputs and of the loss, as in :class:`PaNDaSArchitecture`.
+    """
+
+    point_width: int = 128
+    point_layers: int = 3
+    code_dim: int = 64
+    gen_width: int = 128
+    gen_layers: int = 4
+    gen_groups: int = 4
+    coord_scale: float = 1.0
+
+    def __post_init__(self):
+        _check_positive_ints(self, ("point_width", "point_layers", "code_dim", "gen_width", "gen_layers", "gen_groups"))
+        if self.gen_width % self.gen_groups:
+            raise ValueError(f"NJFArchitecture.gen_width ({self.gen_width}) must be divisible by gen_groups "
+                             f"({self.gen_groups})")
+        if not self.coord_scale > 0:
+            raise ValueError(f"NJFArchitecture.coord_scale must be > 0, got {self.coord_scale!r}")
+
+
+@dataclass
+class LossConfig:
+    """Weights of the loss terms (:func:`pandas_nb.losses.pandas_loss`), the same for every model kind.
+
+    Attributes:
+        lambda_n: weight of the normal term, relative to a vertex term in units of
+            ``arch.coord_scale``: the paper's weight on raw coordinates is ``lambda_n * coord_scale**2``
+            (see :mod:`pandas_nb.losses`).
+        lambda_j: weight of the optional tangent Jacobian term (0: the paper's loss).
+    """
+
     lambda_n: float = 1e-5
     lambda_j: float = 0.0
-    coord_scale: float = 1.0
-    dropout: float = 0.0
+
+    def __post_init__(self):
+        if not (self.lambda_n >= 0 and self.lambda_j >= 0):
+            raise ValueError(f"LossConfig: lambda_n and lambda_j must be >= 0, got {self.lambda_n!r}, {self.lambda_j!r}")
+
+
+@dataclass
+class ResolutionConfig:
+    """Where PaNDaS encodes a large mesh (:mod:`pandas_nb.resolution`).
+
+    Attributes:
+        encode_faces: resolution of the encoder. 0: every mesh is encoded as it is. ``k > 0``: a
+            mesh with more than ``k`` faces is decimated to at most ``k`` faces (the rule
+            ``decimation``) and the global encoder sees that coarse mesh; every mesh of the same
+            connectivity is carried to it by the same barycentric map. Training on a large mesh
+            sets it to the coarse face count it trained at.
+        decimation: the rule of that decimation, one of :data:`pandas_nb.resolution.DECIMATORS`.
+        local_features_at: where ``u = g(S)`` is computed for a source above ``encode_faces``:
+            ``"fine"`` on the source itself, ``"coarse"`` on its coarse mesh, each fine face
+            taking the features of the coarse face it lies on. The Poisson solve is always on
+            the source itself.
+    """
+
     encode_faces: int = 0
     decimation: str = "qslim"
     local_features_at: str = "fine"
 
     def __post_init__(self):
         from .resolution import DECIMATORS
-        from .spectral import AGGREGATORS, DESCRIPTORS, SCALINGS  # torch only when a config is built
 
-        for name in ("width", "n_blocks", "k_eig", "local_dim", "encoder_channels", "n_spectral",
-                     "code_dim", "gen_width", "gen_layers", "gen_groups", "spectral_bands"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"PaNDaSConfig.{name} must be a positive integer, got {v!r}")
-        if self.aggregator not in AGGREGATORS:
-            raise ValueError(f"PaNDaSConfig.aggregator must be one of {sorted(AGGREGATORS)}, got {self.aggregator!r}")
-        if self.spectral_descriptor not in DESCRIPTORS:
-            raise ValueError(f"PaNDaSConfig.spectral_descriptor must be one of {DESCRIPTORS}, got {self.spectral_descriptor!r}")
-        if self.spectral_scaling not in SCALINGS:
-            raise ValueError(f"PaNDaSConfig.spectral_scaling must be one of {SCALINGS}, got {self.spectral_scaling!r}")
-        if self.spectral_band_max is not None and not self.spectral_band_max > 0:
-            raise ValueError(f"PaNDaSConfig.spectral_band_max must be > 0 or None, got {self.spectral_band_max!r}")
-        if self.gen_width % self.gen_groups:
-            raise ValueError(f"PaNDaSConfig.gen_width ({self.gen_width}) must be divisible by gen_groups ({self.gen_groups})")
-        if not self.coord_scale > 0:
-            raise ValueError(f"PaNDaSConfig.coord_scale must be > 0, got {self.coord_scale!r}")
-        if self.lambda_n < 0 or self.lambda_j < 0 or self.degenerate_rtol < 0 or not 0 <= self.dropout < 1:
-            raise ValueError("PaNDaSConfig: lambda_n, lambda_j and degenerate_rtol must be >= 0 and dropout in [0, 1)")
         e = self.encode_faces
         if not isinstance(e, (int, np.integer)) or isinstance(e, bool) or not (e == 0 or e >= 4):
-            raise ValueError(f"PaNDaSConfig.encode_faces must be 0 (off) or an integer >= 4, got {e!r}")
+            raise ValueError(f"ResolutionConfig.encode_faces must be 0 (off) or an integer >= 4, got {e!r}")
         if self.decimation not in DECIMATORS:
-            raise ValueError(f"PaNDaSConfig.decimation must be one of {DECIMATORS}, got {self.decimation!r}")
+            raise ValueError(f"ResolutionConfig.decimation must be one of {DECIMATORS}, got {self.decimation!r}")
         if self.local_features_at not in ("fine", "coarse"):
-            raise ValueError(f"PaNDaSConfig.local_features_at must be 'fine' or 'coarse', got {self.local_features_at!r}")
+            raise ValueError(f"ResolutionConfig.local_features_at must be 'fine' or 'coarse', "
+                             f"got {self.local_features_at!r}")
 
-    @property
-    def n_eigenpairs(self) -> int:
-        """Eigenpairs a :class:`MeshContext` must hold: ``max(k_eig, n_spectral)``."""
-        return max(self.k_eig, self.n_spectral)
+
+class ComposedConfig:
+    """What :class:`PaNDaSConfig` and :class:`NJFConfig` share: a configuration made of parts.
+
+    A subclass is a dataclass whose fields are the parts (``PARTS``: part name -> its class).
+    The constructor takes the parts and any setting by its name (which overrides the part's);
+    reading or assigning ``config.<setting>`` reads or sets the field of the part that owns it.
+    The parts are copied, so two configurations never share one.
+    """
+
+    PARTS: ClassVar[dict[str, type]] = {}
+    PRESETS: ClassVar[dict[str, dict]] = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        owner: dict[str, str] = {}
+        for part, part_cls in cls.PARTS.items():
+            for f in dataclasses.fields(part_cls):
+                if f.name in owner or f.name in cls.PARTS:
+                    raise TypeError(f"{cls.__name__}: setting {f.name!r} is in two parts")
+                owner[f.name] = part
+        cls._owner = owner
+
+    def __init__(self, **parts_and_settings):
+        name = type(self).__name__
+        unknown = sorted(set(parts_and_settings) - set(self.PARTS) - set(self._owner))
+        if unknown:
+            raise ValueError(f"{name}: unknown settings {unknown}")
+        for part, part_cls in self.PARTS.items():
+            given = parts_and_settings.get(part)
+            if given is not None and not isinstance(given, part_cls):
+                raise ValueError(f"{name}.{part} must be a {part_cls.__name__}, got {type(given).__name__}")
+            own = {k: v for k, v in parts_and_settings.items() if self._owner.get(k) == part}
+            value = part_cls(**own) if given is None else dataclasses.replace(given, **own)
+            object.__setattr__(self, part, value)
+
+    def __getattr__(self, name: str):
+        part = type(self)._owner.get(name)
+        if part is None or part not in self.__dict__:
+            raise AttributeError(f"{type(self).__name__} has no setting {name!r}")
+        return getattr(self.__dict__[part], name)
+
+    def __setattr__(self, name: str, value) -> None:
+        part = type(self)._owner.get(name)
+        if part is not None:
+            setattr(getattr(self, part), name, value)
+        elif name in self.PARTS:
+            object.__setattr__(self, name, value)
+        else:
+            raise AttributeError(f"{type(self).__name__} has no setting {name!r}")
 
     def to_dict(self) -> dict:
-        """Plain dict of the fields."""
+        """``{part: {setting: value}}``, plain JSON-able dicts."""
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PaNDaSConfig":
-        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"PaNDaSConfig: unknown settings {unknown}")
-        return cls(**d)
+    def from_dict(cls, d: dict):
+        """Inverse of :meth:`to_dict`; unknown parts or settings raise ``ValueError``."""
+        _check_known(cls, d, cls.__name__)
+        parts = {}
+        for part, sub in d.items():
+            if not isinstance(sub, dict):
+                raise ValueError(f"{cls.__name__}.from_dict: part {part!r} must be a dict of settings, "
+                                 f"got {type(sub).__name__}")
+            _check_known(cls.PARTS[part], sub, f"{cls.__name__}.{part}")
+            parts[part] = cls.PARTS[part](**sub)
+        return cls(**parts)
 
     @classmethod
-    def preset(cls, name: str, **overrides) -> "PaNDaSConfig":
-        """A named configuration (:data:`PRESETS`), optionally with fields overridden."""
-        if name not in PRESETS:
-            raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
-        return cls(**{**PRESETS[name], **overrides})
+    def preset(cls, name: str, **overrides):
+        """A named configuration (the class's presets), optionally with settings (or parts) overridden."""
+        if name not in cls.PRESETS:
+            raise ValueError(f"unknown preset {name!r} of {cls.__name__}; choose one of {sorted(cls.PRESETS)}")
+        return cls(**{**cls.PRESETS[name], **overrides})
 
 
-#: named architectures. ``paper``: the authors' settings. ``cpu-fast``: reaches the hand goal on
+#: named PaNDaS settings. ``paper``: the authors' settings. ``cpu-fast``: reaches the hand goal on
 #: two CPU cores in ten minutes. ``tiny``: tests and PANDAS_NB_FAST runs.
 PRESETS: dict[str, dict] = {
     "paper": {},
@@ -164,69 +304,60 @@ PRESETS: dict[str, dict] = {
 }
 
 
-@dataclass
-class NJFConfig:
-    """Architecture and loss of the NJF-style baseline (:class:`pandas_nb.nn.njf.NJF`); JSON-able.
+@dataclass(init=False)
+class PaNDaSConfig(ComposedConfig):
+    """PaNDaS's settings: ``PaNDaSConfig(arch=None, loss=None, resolution=None, **settings)``.
+
+    Stored in every checkpoint. Defaults are the authors' settings; :meth:`preset` gives smaller
+    ones. Settings by name (e.g. ``code_dim=16``) override the parts' (see :class:`ComposedConfig`).
 
     Attributes:
-        point_width, point_layers: the PointNet encoder of the target, ``point_layers x
-            (Linear(point_width), ReLU)`` on each face's centroid and normal, then a max over faces.
-        code_dim: size of the target's code ``z_T``.
-        gen_width, gen_layers, gen_groups: the Jacobian MLP, as in :class:`PaNDaSConfig`.
-        lambda_n, lambda_j, coord_scale: the loss and length unit, as in :class:`PaNDaSConfig`.
+        arch: :class:`PaNDaSArchitecture`, the networks.
+        loss: :class:`LossConfig`, the loss weights.
+        resolution: :class:`ResolutionConfig`, where large meshes are encoded.
     """
 
-    point_width: int = 128
-    point_layers: int = 3
-    code_dim: int = 64
-    gen_width: int = 128
-    gen_layers: int = 4
-    gen_groups: int = 4
-    lambda_n: float = 1e-5
-    lambda_j: float = 0.0
-    coord_scale: float = 1.0
+    arch: PaNDaSArchitecture
+    loss: LossConfig
+    resolution: ResolutionConfig
 
-    def __post_init__(self):
-        for name in ("point_width", "point_layers", "code_dim", "gen_width", "gen_layers", "gen_groups"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"NJFConfig.{name} must be a positive integer, got {v!r}")
-        if self.gen_width % self.gen_groups:
-            raise ValueError(f"NJFConfig.gen_width ({self.gen_width}) must be divisible by gen_groups ({self.gen_groups})")
-        if not self.coord_scale > 0:
-            raise ValueError(f"NJFConfig.coord_scale must be > 0, got {self.coord_scale!r}")
-        if self.lambda_n < 0 or self.lambda_j < 0:
-            raise ValueError("NJFConfig: lambda_n and lambda_j must be >= 0")
+    PARTS: ClassVar[dict[str, type]] = {"arch": PaNDaSArchitecture, "loss": LossConfig, "resolution": ResolutionConfig}
+    PRESETS: ClassVar[dict[str, dict]] = PRESETS
 
-    def to_dict(self) -> dict:
-        """Plain dict of the fields."""
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "NJFConfig":
-        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
-        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
-        if unknown:
-            raise ValueError(f"NJFConfig: unknown settings {unknown}")
-        return cls(**d)
-
-    @classmethod
-    def preset(cls, name: str, **overrides) -> "NJFConfig":
-        """A named configuration (:data:`NJF_PRESETS`), optionally with fields overridden."""
-        if name not in NJF_PRESETS:
-            raise ValueError(f"unknown NJF preset {name!r}; choose one of {sorted(NJF_PRESETS)}")
-        return cls(**{**NJF_PRESETS[name], **overrides})
+    def __init__(self, arch: PaNDaSArchitecture | None = None, loss: LossConfig | None = None,
+                 resolution: ResolutionConfig | None = None, **settings):
+        super().__init__(arch=arch, loss=loss, resolution=resolution, **settings)
 
 
-#: named NJF-style architectures, matched to the PaNDaS presets of the same name: the same code
-#: size, generator and loss weight (``cpu-fast``, ``tiny``), so that the comparison is of the
-#: features and the code, not of the generator's capacity.
+#: named NJF-style settings, matched to the PaNDaS presets of the same name: the same code size,
+#: generator and loss weight (``cpu-fast``, ``tiny``), so that the comparison is of the features
+#: and the code, not of the generator's capacity.
 NJF_PRESETS: dict[str, dict] = {
     "paper": {},
     "cpu-fast": dict(point_width=64, point_layers=3, code_dim=64, gen_width=128, gen_layers=3, gen_groups=4,
                      lambda_n=1e-4),
     "tiny": dict(point_width=8, point_layers=1, code_dim=8, gen_width=16, gen_layers=2, gen_groups=4, lambda_n=1e-4),
 }
+
+
+@dataclass(init=False)
+class NJFConfig(ComposedConfig):
+    """The NJF-style baseline's settings (:class:`pandas_nb.nn.njf.NJF`):
+    ``NJFConfig(arch=None, loss=None, **settings)``, as :class:`PaNDaSConfig` without a resolution part.
+
+    Attributes:
+        arch: :class:`NJFArchitecture`, the networks.
+        loss: :class:`LossConfig`, the loss weights.
+    """
+
+    arch: NJFArchitecture
+    loss: LossConfig
+
+    PARTS: ClassVar[dict[str, type]] = {"arch": NJFArchitecture, "loss": LossConfig}
+    PRESETS: ClassVar[dict[str, dict]] = NJF_PRESETS
+
+    def __init__(self, arch: NJFArchitecture | None = None, loss: LossConfig | None = None, **settings):
+        super().__init__(arch=arch, loss=loss, **settings)
 
 
 @dataclass

@@ -286,7 +286,7 @@ class _Learned:
 
         self.model = model
         self.ctx_S = model.prepare(V_S, F)
-        self.ip = Interpolator(model, self.ctx_S, code=np.zeros(model.config.code_dim))
+        self.ip = Interpolator(model, self.ctx_S, code=np.zeros(model.config.arch.code_dim))
 
     def codes(self, meshes) -> np.ndarray:
         """(N, r) codes ``z(T) - z(S)`` of a list of ``(V, F)`` (any connectivity)."""

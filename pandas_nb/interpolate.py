@@ -17,12 +17,14 @@ shape gets at time :math:`t M_j` (soft masks: the paper's stated future work).
 **Precompute, then solve.** ``u``, ``z`` and the generator's reference output ``h(u, 0)`` do
 not depend on ``t`` or on the mask: an :class:`Interpolator` computes them once (and the source's
 Poisson factorisation is built once, inside the source's
-:class:`~pandas_nb.nn.model.MeshContext`), so one frame costs one generator pass and one Poisson
+:class:`~pandas_nb.nn.context.SourceContext`), so one frame costs one generator pass and one Poisson
 solve, which is what a slider calls. Since the generator is ``J_j = I + h(u_j, z_j) - h(u_j, 0)``
 face by face, with ``J_j = I`` exactly where the code is zero, a frame runs ``h`` only on the faces
 whose code is non-zero (the masked region) and solves with the factorisation in float64 (numpy, no
-autograd). ``fast=False`` decodes with ``model.decode`` / ``model.decode_batch`` instead (the
-reference; both agree to float32 round-off, see the tests).
+autograd). That needs a model whose zero code gives exactly the identity
+(``model.identity_at_zero_code``, :mod:`pandas_nb.nn.base`); ``fast=False``, and any other model,
+decodes with ``model.decode_batch`` instead (the reference; both agree to float32 round-off, see
+the tests).
 
 **Pose to pose.** With a start pose A (``start=``), the frames go from A to the target B, all
 decoded on the source's mesh: :math:`\gamma(t) = \mathrm{decode}_S(u,\; z_A + t\, M (z_B - z_A))`
@@ -35,7 +37,8 @@ generator on the source it was trained with.
 than the source, or as a point cloud (``F = None``), is prepared with
 :meth:`~pandas_nb.nn.model.PaNDaS.prepare_target` (the robust Laplacian for point clouds and
 meshes that fail validation) and, with ``align=True`` (the default), moved rigidly into the
-frame the model expects before it is encoded (:func:`align_target`). Registered targets (the
+frame the model expects before it is encoded (:func:`align_target`), when the model declares
+those capabilities (``supports_raw_targets``, ``supports_alignment``). Registered targets (the
 source's faces) and ready-made contexts are encoded as given.
 
 **Pose mixing** with targets :math:`T_1..T_k` and masks :math:`M_1..M_k`:
@@ -56,7 +59,8 @@ or ``(K, n, 3)``, Jacobians ``(m, 3, 3)``), codes numpy ``float64`` ``(r,)`` / `
 Everything runs under ``torch.no_grad()``.
 
 >>> import numpy as np
->>> from pandas_nb.nn.model import PaNDaS, PaNDaSConfig
+>>> from pandas_nb.config import PaNDaSConfig
+>>> from pandas_nb.nn.model import PaNDaS
 >>> from pandas_nb.operators import icosphere
 >>> model = PaNDaS(PaNDaSConfig.preset("tiny")).eval()
 >>> V, F = icosphere(2)
@@ -75,6 +79,7 @@ import numpy as np
 import torch
 
 from .masks import validate_mask, validate_masks
+from .nn.context import EncodingContext, SourceContext
 from .poisson import untouched_vertices
 
 __all__ = [
@@ -95,27 +100,24 @@ __all__ = [
 # --------------------------------------------------------------------------- helpers
 
 
-def _is_context(obj) -> bool:
-    return hasattr(obj, "F") and hasattr(obj, "V") and hasattr(obj, "key")
-
-
 def as_context(model, mesh):
-    """A mesh as the model's ``MeshContext``.
+    """A mesh as the model's context.
 
     Args:
-        model: a PaNDaS model.
-        mesh: a ``MeshContext`` (returned as is) or a pair ``(V (n, 3), F (m, 3))``.
+        model: a model (:class:`pandas_nb.nn.base.JacobianModel`).
+        mesh: a context from the model (returned as is) or a pair ``(V (n, 3), F (m, 3))``.
 
     Returns:
         ``model.prepare(V, F)`` (cached by the model).
     """
-    if _is_context(mesh):
+    if isinstance(mesh, EncodingContext):
         return mesh
     if isinstance(mesh, (tuple, list)) and len(mesh) == 2:
         V, F = mesh
         return model.prepare(np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64))
     raise ValueError(
-        f"expected a MeshContext (from model.prepare) or a pair (V, F), got {type(mesh).__name__}"
+        f"expected a context (SourceContext or EncodingContext, from model.prepare) or a pair (V, F), "
+        f"got {type(mesh).__name__}"
     )
 
 
@@ -124,41 +126,36 @@ def _registered(ctx_S, V, F) -> bool:
 
 
 def target_context(model, ctx_S, target, align: bool = True, u=None):
-    """A target as a ``MeshContext`` ready to be encoded against the source ``ctx_S``, and its alignment.
+    """A target as a context ready to be encoded against the source ``ctx_S``, and its alignment.
 
     Args:
-        model: a PaNDaS model.
+        model: a model (:class:`pandas_nb.nn.base.JacobianModel`).
         ctx_S: the source's context.
-        target: a ``MeshContext`` (used as given), a pair ``(V, F)`` with the source's faces (a
-            registered pose: :meth:`~pandas_nb.nn.model.PaNDaS.prepare`, no alignment), a pair
-            with other faces (a scan, possibly non-manifold) or ``(P, None)`` (a point cloud):
-            :meth:`~pandas_nb.nn.model.PaNDaS.prepare_target`, then :func:`align_target` when
-            ``align``.
-        align: align targets of another connectivity rigidly to the source (models that can move a
-            context, :meth:`~pandas_nb.nn.model.PaNDaS.moved`; other model kinds encode targets as
-            given, and without ``prepare_target`` they take meshes only, through ``prepare``).
+        target: a context (used as given), a pair ``(V, F)`` with the source's faces (a
+            registered pose: ``model.prepare``, no alignment), a pair with other faces (a scan,
+            possibly non-manifold) or ``(P, None)`` (a point cloud): ``model.prepare_target``
+            (point clouds and non-manifold meshes only for a model that ``supports_raw_targets``),
+            then :func:`align_target` when ``align``.
+        align: align targets of another connectivity rigidly to the source (for a model that
+            ``supports_alignment``; other model kinds encode targets as given).
         u: the source's local features, if already computed (used by the alignment).
 
     Returns:
         ``(ctx_T, alignment)``: the context and the :class:`pandas_nb.align.RigidAlignment` applied
         to it (``None`` when none was).
     """
-    if _is_context(target):
+    if isinstance(target, EncodingContext):
         return target, None
     if not (isinstance(target, (tuple, list)) and len(target) == 2):
-        raise ValueError(f"expected a MeshContext (from model.prepare), a pair (V, F) or (points, None), "
+        raise ValueError(f"expected a context (from model.prepare), a pair (V, F) or (points, None), "
                          f"got {type(target).__name__}")
     V, F = target
     V = _to_numpy(V)
     F = None if F is None else np.asarray(F, dtype=np.int64)
     if _registered(ctx_S, V, F):
         return model.prepare(V, F), None
-    if not hasattr(model, "prepare_target"):  # another model kind (e.g. the NJF baseline): meshes only
-        if F is None:
-            raise ValueError(f"{type(model).__name__} cannot encode a point cloud (it has no prepare_target)")
-        return model.prepare(V, F), None
     ctx_T = model.prepare_target(V, F)
-    if not align or not hasattr(model, "moved"):
+    if not align or not model.supports_alignment:
         return ctx_T, None
     return align_target(model, ctx_S, ctx_T, u=u)
 
@@ -179,13 +176,10 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
 
     Accuracy: the shipped hand model partly follows a rotation of its input (its reconstruction
     of a turned target is itself turned by about half the angle), so the energy is flat within a
-    few degrees and the frame is found only to a few degrees. On the four scans of the hand
-    dataset (``benchmarks/bench_generalization.py``): 5.4 degrees off on average (8.1 at most),
-    3.12% RMS/diag against 2.62% for the scans in the dataset frame and 4.68% unaligned; three
-    clean poses meshed at 3076 faces and turned by 20 degrees: 1.9-2.2% against 1.0-1.2% in the
-    true frame (7% unaligned). The alignment is
-    equivariant, so a target that is already in the model's frame lands at the same place
-    (its error goes up by as much); pass ``align=False`` for such targets.
+    few degrees and the frame is found only to a few degrees (``benchmarks/bench_generalization.py``,
+    numbers in ``docs/measured.md``). The alignment is equivariant, so a target that is already in
+    the model's frame lands at the same place (its error goes up by as much); pass ``align=False``
+    for such targets.
 
     Args:
         model, ctx_S: the model and the source's context.
@@ -199,7 +193,7 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
     """
     from .align import refine_alignment, rigid_align
 
-    F_T = None if ctx_T.raw else ctx_T.F
+    F_T = ctx_T.F if isinstance(ctx_T, SourceContext) else None  # a raw target: its points only
     with torch.no_grad():
         u = model.local_features(ctx_S) if u is None else u
         zS = model.shape_code(ctx_S)
@@ -221,11 +215,6 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
     if len(fits) > 1 and fits[1].residual < prefer_identity * fits[0].residual:
         best = fits[1]
     return model.moved(ctx_T, best.rotation, best.translation), best
-
-
-def _model_tensor_kind(model) -> tuple[torch.dtype, torch.device]:
-    p = next(model.parameters())
-    return p.dtype, p.device
 
 
 def _to_numpy(x) -> np.ndarray:
@@ -258,8 +247,8 @@ def reconstruct(model, ctx_S, ctx_T) -> np.ndarray:
 
     Args:
         model: PaNDaS model.
-        ctx_S: source ``MeshContext`` or ``(V, F)``.
-        ctx_T: target ``MeshContext`` or ``(V, F)`` (any connectivity).
+        ctx_S: source ``SourceContext`` or ``(V, F)``.
+        ctx_T: target context or ``(V, F)`` (any connectivity).
 
     Returns:
         ``(n, 3) float64`` vertices on the source's connectivity.
@@ -280,8 +269,8 @@ class Interpolator:
 
     Args:
         model: PaNDaS model (put it in ``eval()`` mode).
-        source: source ``MeshContext`` or ``(V, F)``.
-        target: target ``MeshContext`` or ``(V, F)``, any connectivity (scans are encoded on their
+        source: source ``SourceContext`` or ``(V, F)``.
+        target: target context or ``(V, F)``, any connectivity (scans are encoded on their
             own mesh), or ``(points, None)`` (a point cloud); see :func:`target_context`. Give
             either ``target`` or ``code``.
         code: a code instead of a target: ``(r,)`` (e.g. from :class:`CodeStats`) or ``(m, r)`` per
@@ -314,9 +303,9 @@ class Interpolator:
         self.model = model
         self.ctx_S = as_context(model, source)
         self.allow_extrapolation = bool(allow_extrapolation)
-        dtype, device = _model_tensor_kind(model)
+        dtype, device = model.dtype, model.device
         m = self.ctx_S.n_faces
-        r = model.config.code_dim
+        r = model.config.arch.code_dim
         self.alignment = self.start_alignment = None
         self.ctx_A = self.z_start = None
         with torch.no_grad():
@@ -336,7 +325,7 @@ class Interpolator:
             raise ValueError("Interpolator: the code holds NaN or infinite values")
         self.z = z.to(dtype=dtype, device=device)
         self.mask = mask
-        self.fast = bool(fast) and hasattr(model, "h") and hasattr(model.h, "jacobians_at")
+        self.fast = bool(fast) and model.identity_at_zero_code
         if self.fast:
             with torch.no_grad():
                 self._h0 = model.h.reference(self.u)  # (m, 9): h(u_j, 0), subtracted in every frame
@@ -458,7 +447,7 @@ class Interpolator:
         Returns:
             ``(n, 3) float64``.
         """
-        r = self.model.config.code_dim
+        r = self.model.config.arch.code_dim
         z = torch.as_tensor(_to_numpy(code), dtype=self.z.dtype, device=self.z.device)
         if not (z.shape == (r,) or z.shape == (self.n_faces, r)):
             raise ValueError(f"code must have shape ({r},) or ({self.n_faces}, {r}), got {tuple(z.shape)}")
@@ -475,8 +464,8 @@ def interpolate(model, ctx_S, ctx_T, ts, mask=None, batch_size: int = 8, progres
 
     Args:
         model: PaNDaS model.
-        ctx_S: source ``MeshContext`` or ``(V, F)``.
-        ctx_T: target ``MeshContext`` or ``(V, F)`` (any connectivity) or ``(points, None)``.
+        ctx_S: source ``SourceContext`` or ``(V, F)``.
+        ctx_T: target context or ``(V, F)`` (any connectivity) or ``(points, None)``.
         ts: ``(K,)`` times in ``[0, 1]``.
         mask: ``(m,)`` per-face mask in ``[0, 1]`` (binary, or soft); ``None`` for the whole shape.
         start: optional start pose A (see :class:`Interpolator`).
@@ -497,8 +486,8 @@ def encode(model, ctx_S, targets, progress: bool = False, align: bool = False) -
 
     Args:
         model: PaNDaS model.
-        ctx_S: source ``MeshContext`` or ``(V, F)``.
-        targets: sequence of ``MeshContext``, ``(V, F)`` (any connectivity) or ``(points, None)``
+        ctx_S: source ``SourceContext`` or ``(V, F)``.
+        targets: sequence of contexts, ``(V, F)`` (any connectivity) or ``(points, None)``
             (see :func:`target_context`), or an ``(N, n, 3)`` array of poses on the source's faces.
         progress: show a tqdm bar.
         align: align targets of another connectivity to the source first (:func:`align_target`).
@@ -564,8 +553,8 @@ def mix_poses(model, ctx_S, targets, masks, normalize: bool = False, t: float = 
 
     Args:
         model: PaNDaS model.
-        ctx_S: source ``MeshContext`` or ``(V, F)``.
-        targets: k targets (``MeshContext`` or ``(V, F)``, any connectivity).
+        ctx_S: source ``SourceContext`` or ``(V, F)``.
+        targets: k targets (contexts or ``(V, F)``, any connectivity).
         masks: ``(k, m)`` masks, ``masks[i]`` says where target i applies.
         normalize: divide the mixed code by ``k`` (the paper's normalisation).
         t: time along the mixed code (1 = the mixed pose).
@@ -595,8 +584,8 @@ class CodeMix:
 
     Args:
         model: PaNDaS model (``eval()`` mode).
-        source: source ``MeshContext`` or ``(V, F)``.
-        targets: dict name -> ``MeshContext``, ``(V, F)`` (any connectivity) or ``(n, 3)`` vertices
+        source: source ``SourceContext`` or ``(V, F)``.
+        targets: dict name -> context, ``(V, F)`` (any connectivity) or ``(n, 3)`` vertices
             on the source's faces.
         regions: dict region name -> ``(m,)`` per-face or ``(n,)`` per-vertex mask in ``[0, 1]``
             (:func:`pandas_nb.masks.mask_from_array`).
@@ -613,7 +602,7 @@ class CodeMix:
         targets, regions = dict(targets), dict(regions)
         if not targets or not regions:
             raise ValueError("CodeMix needs at least one target and one region")
-        self.interpolator = Interpolator(model, source, code=np.zeros(model.config.code_dim))
+        self.interpolator = Interpolator(model, source, code=np.zeros(model.config.arch.code_dim))
         ctx = self.interpolator.ctx_S
         meshes = []
         for name, T in targets.items():
@@ -657,7 +646,7 @@ class CodeMix:
         Overlapping regions assigned to one target add up; the sum is clipped to 1 per face, so a
         mask stays in ``[0, 1]``."""
         w = self.weights(assignment)
-        m, r = self.interpolator.n_faces, self.interpolator.model.config.code_dim
+        m, r = self.interpolator.n_faces, self.interpolator.model.config.arch.code_dim
         if not w:
             return np.zeros((m, r))
         names = list(w)

@@ -5,7 +5,7 @@ r"""The PaNDaS training loss and the reconstruction metric.
           \qquad n_j(J) = \frac{(J_j e^1_j) \times (J_j e^2_j)}{\|(J_j e^1_j) \times (J_j e^2_j)\|}
 
 with ``e^1_j = v_1 - v_0`` and ``e^2_j = v_2 - v_0`` the edges of face ``j`` of the **source**
-(tangent to it) and ``s`` the length unit (``PaNDaSConfig.coord_scale``; 1 gives the paper's loss
+(tangent to it) and ``s`` the length unit (``config.arch.coord_scale``; 1 gives the paper's loss
 on raw coordinates). ``n_j(J)`` is the normal of face ``j`` after the deformation the Jacobian
 describes; it does not depend on the Poisson solve, so the normal term reaches the generator
 directly.
@@ -34,7 +34,7 @@ identity at zero code and ``J(T)`` agree there). It is a per-face, well-conditio
 speeds up training a lot; ``lambda_j = 0`` gives the paper's loss.
 
 Translation: the Poisson solve fixes each connected component's vertex mean; training passes the
-target's component means (:meth:`pandas_nb.nn.model.MeshContext.component_centroids`), so the loss
+target's component means (:meth:`pandas_nb.nn.context.SourceContext.component_centroids`), so the loss
 and :func:`rms_over_diag` measure the shape, not a global offset.
 """
 

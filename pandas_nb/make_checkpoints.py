@@ -133,8 +133,8 @@ def recipe(name: str, recipes: dict | None = None) -> dict:
 
 def model_config(rec: dict):
     """The model configuration of a resolved recipe: the kind's config class (:data:`MODEL_KINDS`)
-    as its preset ``rec["preset"]`` with the ``model`` fields on top, or from the ``model`` fields
-    alone for a recipe without a preset (or a class without presets)."""
+    as its preset ``rec["preset"]`` with the ``model`` settings (by name) on top, or from the
+    ``model`` settings alone for a recipe without a preset."""
     import importlib
 
     from .checkpoint import MODEL_KINDS
@@ -144,9 +144,9 @@ def model_config(rec: dict):
         raise ValueError(f"make_checkpoints: unknown model kind {kind!r}; known: {sorted(MODEL_KINDS)}")
     module, config_name, _ = MODEL_KINDS[kind]
     config_cls = getattr(importlib.import_module(module), config_name)
-    if "preset" in rec and hasattr(config_cls, "preset"):
+    if "preset" in rec:
         return config_cls.preset(rec["preset"], **rec["model"])
-    return config_cls.from_dict(dict(rec["model"]))
+    return config_cls(**rec["model"])
 
 
 _DATA_FLAGS = {"identities": "--identities", "holdout_identities": "--holdout-identities",

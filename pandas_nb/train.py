@@ -4,7 +4,7 @@ One step draws one source and ``batch_size`` targets of it from the train split 
 source's connectivity, so they share its Poisson factorisation and local features ``u``),
 reconstructs every target from its code and minimises :func:`pandas_nb.losses.pandas_loss`.
 A dataset with several sources (identities, ``Dataset.source_of``) has one group of targets per
-source, each with its own :class:`~pandas_nb.nn.model.MeshContext`; a step picks a group with
+source, each with its own :class:`~pandas_nb.nn.context.SourceContext`; a step picks a group with
 probability proportional to its number of training targets. Optional groups and encodings on
 other triangulations come from the dataset's ``remeshed/`` variants (:mod:`pandas_nb.augment`,
 :attr:`TrainConfig.remeshed_sources` and :attr:`TrainConfig.augment_faces`).
@@ -182,10 +182,11 @@ class _ReconstructionLoss(nn.Module):
             X, J = self.model.reconstruct(ctx_S, ctx_Ts, centroids)
         else:
             codes = _codes_of(self.model, [ctx_S, *ctx_codes])
-            X, J = self.model.decode_batch(ctx_S, codes[1:] - codes[:1], self.model.local_features(ctx_S), centroids)
+            X, J = self.model.decode_batch(ctx_S, codes[1:] - codes[:1], self.model.local_features(ctx_S), centroids,
+                                           nonfinite="nan")
         cfg = self.model.config
-        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.lambda_n, cfg.coord_scale,
-                           cfg.lambda_j, J_target, ctx_S.face_normals)
+        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.loss.lambda_n, cfg.arch.coord_scale,
+                           cfg.loss.lambda_j, J_target, ctx_S.face_normals)
 
 
 @dataclass
@@ -450,7 +451,7 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
             raise ValueError(f"resume: {ck['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
         given = model_config
         if given is not None and tc.normalize_scale:  # the stored config has the data's scale filled in
-            given = dataclasses.replace(given, coord_scale=ck["model_config"].coord_scale)
+            given = dataclasses.replace(given, coord_scale=ck["model_config"].arch.coord_scale)
         if given is not None and given != ck["model_config"]:
             raise ValueError(f"resume: model config differs from the checkpoint's ({ck['model_config']})")
         cfg = ck["model_config"]
@@ -464,10 +465,9 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
             cfg = dataclasses.replace(cfg, coord_scale=float(bounding_box_diagonal(ds.V[ds.source_index])))
         torch.manual_seed(tc.seed)
         model = build_model(cfg, config_kind(cfg))
-    if tc.augment_faces and tc.augment_fraction > 0 and not all(
-            hasattr(model, a) for a in ("shape_codes", "decode_batch", "local_features")):
+    if tc.augment_faces and tc.augment_fraction > 0 and not model.has_global_code:
         raise ValueError(f"train: scan-like target encodings (augment_faces) need a model with a global code "
-                         f"(shape_codes, decode_batch, local_features); {type(model).__name__} has none")
+                         f"(has_global_code); {type(model).__name__} has none")
     model.to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if opt_state:
@@ -531,7 +531,7 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
         for group in opt.param_groups:
             group["lr"] = lr
         grp, pick, enc = bank.draw(_step_generator(tc.seed, rank, step), tc.batch_size, augment)
-        ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick, with_jacobians=cfg.lambda_j > 0)
+        ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick, with_jacobians=cfg.loss.lambda_j > 0)
         codes = None if enc is None else [c if e is None else e for c, e in zip(ctxs, enc)]
         loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes)
         used = (time.perf_counter() - t_loop) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0

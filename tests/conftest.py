@@ -12,7 +12,8 @@ import pytest
 import torch
 
 from pandas_nb.dataset import Dataset
-from pandas_nb.nn.model import PaNDaS, PaNDaSConfig
+from pandas_nb.config import PaNDaSConfig
+from pandas_nb.nn.model import PaNDaS
 from pandas_nb.operators import icosphere
 
 #: small template face counts that keep the data_synth / dataset tests fast

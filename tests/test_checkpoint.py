@@ -121,3 +121,61 @@ def test_shipped_checkpoints_are_found_by_name():
         assert path.parent == checkpoint.CHECKPOINT_DIR and path.name == f"{name}.pt"
         assert resolve_checkpoint(name) == path
     assert checkpoint.CHECKPOINT_DIR.name == "checkpoints"
+
+
+def _checkpoint_files():
+    """Every checkpoint this checkout holds: the packaged ones, and the companions beside the
+    tooling when they live there (``experiments/checkpoints``)."""
+    from pathlib import Path
+
+    folders = [checkpoint.CHECKPOINT_DIR, Path(__file__).resolve().parents[1] / "experiments" / "checkpoints"]
+    return sorted(p for d in folders if d.is_dir() for p in d.glob("*.pt"))
+
+
+def test_every_shipped_checkpoint_loads_from_its_flat_config(tmp_path):
+    """The shipped files hold the flat configuration dict written before the parts existed: each
+    loads, its settings land in the right parts with their values, the weights fit, and saving it
+    again writes the parts, which load to the same model."""
+    from pandas_nb.config import NJFConfig
+
+    files = _checkpoint_files()
+    assert {p.stem for p in files} >= set(SHIPPED)
+    for path in files:
+        raw = torch.load(path, weights_only=True)
+        stored = json.loads(raw["model_config"])
+        model = load_checkpoint(path)
+        cfg = model.config
+        config_cls = NJFConfig if raw.get("model_kind", "pandas") == "njf" else PaNDaSConfig
+        assert type(cfg) is config_cls, path.name
+        if not set(stored) & set(config_cls.PARTS):  # the flat form
+            for name, value in stored.items():
+                assert getattr(cfg, name) == value, (path.name, name)
+                assert sum(name in part for part in cfg.to_dict().values()) == 1
+        again = load_checkpoint(save_checkpoint(tmp_path / path.name, model))
+        assert again.config == cfg and json.loads(torch.load(tmp_path / path.name, weights_only=True)["model_config"]) \
+            == cfg.to_dict()
+        assert all(torch.equal(a, b) for a, b in zip(again.state_dict().values(), model.state_dict().values()))
+
+
+def test_flat_and_nested_config_dicts_read_alike(tmp_path):
+    from pandas_nb.checkpoint import model_config_from_dict
+    from pandas_nb.config import NJFConfig
+
+    flat = {"width": 8, "n_blocks": 1, "k_eig": 8, "local_dim": 8, "encoder_channels": 4, "n_spectral": 6,
+            "code_dim": 8, "gen_width": 16, "gen_layers": 2, "gen_groups": 4, "lambda_n": 0.25,
+            "coord_scale": 1.5, "encode_faces": 40, "local_features_at": "coarse"}
+    cfg = model_config_from_dict(flat)
+    assert (cfg.arch.width, cfg.arch.coord_scale, cfg.loss.lambda_n, cfg.resolution.encode_faces,
+            cfg.resolution.local_features_at) == (8, 1.5, 0.25, 40, "coarse")
+    assert model_config_from_dict(cfg.to_dict()) == cfg
+    assert model_config_from_dict({"code_dim": 4, "lambda_j": 1.0}, "njf") == NJFConfig(code_dim=4, lambda_j=1.0)
+    # a file with a flat config: read, rebuilt, weights loaded
+    model = build_model(cfg)
+    raw = torch.load(save_checkpoint(tmp_path / "new.pt", model), weights_only=True)
+    raw["model_config"] = json.dumps(flat)
+    torch.save(raw, tmp_path / "flat.pt")
+    old = load_checkpoint(tmp_path / "flat.pt")
+    assert old.config == cfg
+    assert all(torch.equal(a, b) for a, b in zip(old.state_dict().values(), model.state_dict().values()))
+    with pytest.raises(ValueError, match="unknown settings"):
+        model_config_from_dict({"arch": {"width": 8}, "wings": 2})

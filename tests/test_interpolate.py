@@ -237,7 +237,7 @@ def test_bad_inputs(setup):
         ip.Interpolator(model, ctx_S)
     with pytest.raises(ValueError, match="code must have shape"):
         ip.Interpolator(model, ctx_S, code=np.zeros(model.config.code_dim + 1))
-    with pytest.raises(ValueError, match="MeshContext"):
+    with pytest.raises(ValueError, match="SourceContext or EncodingContext"):
         ip.as_context(model, V)
 
 

@@ -8,7 +8,8 @@ import torch
 from pandas_nb.losses import (jacobian_normals, normal_cosine_loss, pandas_loss, rms_over_diag,
                               tangent_jacobian_mse, vertex_mse)
 from pandas_nb.mesh import face_normals
-from pandas_nb.nn import DiffusionNet, JacobianGenerator, PaNDaS, PaNDaSConfig, diffusion_tensors
+from pandas_nb.config import PaNDaSConfig
+from pandas_nb.nn import DiffusionNet, JacobianGenerator, PaNDaS, diffusion_tensors
 from pandas_nb.nn.generator import GroupNorm
 from pandas_nb.nn.diffusion_net import (DENORMAL_FLOOR, LearnedTimeDiffusion, SpatialGradientFeatures,
                                         stack_diffusion_tensors)
@@ -231,6 +232,83 @@ def test_config_validation_and_roundtrip():
         PaNDaSConfig.preset("huge")
 
 
+def test_config_parts_settings_by_name_and_their_round_trip():
+    import dataclasses
+
+    from pandas_nb.config import LossConfig, NJFConfig, PaNDaSArchitecture, ResolutionConfig
+
+    cfg = PaNDaSConfig.preset("tiny", lambda_n=0.5, encode_faces=100)
+    assert isinstance(cfg.arch, PaNDaSArchitecture) and isinstance(cfg.resolution, ResolutionConfig)
+    assert (cfg.arch.code_dim, cfg.loss.lambda_n, cfg.resolution.encode_faces) == (8, 0.5, 100)
+    assert (cfg.code_dim, cfg.lambda_n, cfg.encode_faces) == (8, 0.5, 100)  # settings by name
+    assert set(cfg.to_dict()) == {"arch", "loss", "resolution"} and cfg.to_dict()["loss"] == {"lambda_n": 0.5, "lambda_j": 0.0}
+    # dataclasses.replace takes settings by name and never shares a part with the original
+    other = dataclasses.replace(cfg, coord_scale=2.0, lambda_j=1.0)
+    assert (other.arch.coord_scale, other.loss.lambda_j, cfg.arch.coord_scale, cfg.loss.lambda_j) == (2.0, 1.0, 1.0, 0.0)
+    assert other.arch is not cfg.arch and other.resolution == cfg.resolution and other != cfg
+    cfg.local_features_at = "coarse"  # assigning a setting by name sets its part's field
+    assert cfg.resolution.local_features_at == "coarse"
+    # parts and named settings combine; a named setting wins
+    mixed = PaNDaSConfig(loss=LossConfig(lambda_n=0.1, lambda_j=0.2), lambda_j=0.3)
+    assert (mixed.loss.lambda_n, mixed.loss.lambda_j) == (0.1, 0.3)
+    for c in (cfg, mixed, NJFConfig.preset("tiny", lambda_j=1.0)):
+        assert type(c).from_dict(c.to_dict()) == c
+    with pytest.raises(ValueError, match="unknown settings"):
+        PaNDaSConfig(wings=2)
+    with pytest.raises(ValueError, match="unknown settings"):
+        PaNDaSConfig.from_dict({"arch": {"wings": 2}})
+    with pytest.raises(ValueError, match="must be a LossConfig"):
+        PaNDaSConfig(loss={"lambda_n": 1.0})
+    with pytest.raises(AttributeError, match="no setting"):
+        cfg.colour = 1
+    with pytest.raises(ValueError, match="lambda_n"):
+        NJFConfig(lambda_n=-1.0)
+    assert not hasattr(NJFConfig(), "encode_faces")  # the NJF-style model has no resolution part
+
+
+def test_capabilities_are_declared():
+    from pandas_nb.config import NJFConfig
+    from pandas_nb.nn import NJF, JacobianModel
+
+    pandas, njf = PaNDaS(PaNDaSConfig.preset("tiny")), NJF(NJFConfig.preset("tiny"))
+    assert isinstance(pandas, JacobianModel) and isinstance(njf, JacobianModel)
+    assert (pandas.has_global_code, pandas.supports_raw_targets, pandas.supports_alignment,
+            pandas.identity_at_zero_code) == (True, True, True, True)
+    assert (njf.has_global_code, njf.supports_raw_targets, njf.supports_alignment,
+            njf.identity_at_zero_code) == (True, False, False, False)
+    V, F = finger(1)
+    with pytest.raises(ValueError, match="supports_raw_targets"):
+        njf.prepare_target(V, None)
+    assert njf.prepare_target(V, F) is njf.prepare(V, F)
+
+
+def test_decode_raises_on_nonfinite_jacobians_and_reconstruct_gives_nan(finger_model):
+    """decode and decode_batch refuse NaN/inf Jacobians as the Interpolator does; reconstruct (the
+    training loss's path) returns NaN vertices so that the loop stops at the non-finite loss."""
+    model, S, T = finger_model
+    z = model.code(S, T).detach()
+    with torch.no_grad():
+        bad = 1e30 * z  # far outside the training range: the generator overflows
+        J = model.code_jacobians(S, model.local_features(S), bad[None], batched=True)
+        assert not torch.isfinite(J).all()
+        with pytest.raises(ValueError, match="NaN/inf Jacobians"):
+            model.decode_batch(S, bad[None])
+        with pytest.raises(ValueError, match="NaN/inf Jacobians"):
+            model.decode(S, bad)
+        X, _ = model.decode_batch(S, bad[None], nonfinite="nan")
+        assert X.shape == (1, S.n_vertices, 3) and torch.isnan(X).all()
+        with pytest.raises(ValueError, match="nonfinite"):
+            model.decode_batch(S, z[None], nonfinite="ignore")
+        saved = model.h.out.weight.clone()
+        model.h.out.weight.fill_(float("nan"))
+        try:
+            X, _ = model.reconstruct(S, [T])
+        finally:
+            model.h.out.weight.copy_(saved)
+        assert torch.isnan(X).all()
+        torch.testing.assert_close(model.decode_batch(S, z[None])[0][0], model.decode(S, z)[0], atol=1e-5, rtol=1e-5)
+
+
 def test_loss_terms_against_references():
     V, F = finger(1)
     T = bend(V, 0.8, -0.3)
@@ -274,6 +352,7 @@ def test_prepare_target_raw_paths_give_the_mesh_code():
     """A non-manifold copy and the bare vertices of a clean target give its code up to discretisation,
     compared with the code change between two poses; a raw context cannot be a source."""
     from pandas_nb.mesh import validate_mesh
+    from pandas_nb.nn.context import SourceContext
 
     from data_synth import non_manifold
 
@@ -282,7 +361,7 @@ def test_prepare_target_raw_paths_give_the_mesh_code():
     V, F = finger(3)
     A, B = bend(V, 0.6, 0.0), bend(V, -0.6, 0.3)
     ctx_A = model.prepare_target(A, F)
-    assert not ctx_A.raw and ctx_A is model.prepare(A, F)  # a clean mesh takes the source path
+    assert isinstance(ctx_A, SourceContext) and ctx_A is model.prepare(A, F)  # a clean mesh takes the source path
     Vn, Fn = non_manifold(A, F)
     with pytest.raises(ValueError, match="non-manifold"):
         validate_mesh(Vn, Fn)
@@ -295,7 +374,7 @@ def test_prepare_target_raw_paths_give_the_mesh_code():
         n_fins = max(1, int(round(0.01 * len(F))))
         assert [ctx.n_vertices for ctx in raw.values()] == [len(V), len(V) + n_fins, len(V)]
         for name, ctx in raw.items():
-            assert ctx.raw
+            assert not isinstance(ctx, SourceContext)  # a raw target: an encoding context only
             ratio = float((model.shape_code(ctx) - zA).norm()) / pose
             assert ratio < 0.06, (name, ratio)  # 0.025, 0.026, 0.027 measured (remeshing 3 -> 4: 0.017)
     with pytest.raises(ValueError, match="raw target"):
@@ -338,7 +417,7 @@ def test_block_parts_are_what_forward_uses(sphere1):
 
 
 def test_context_cache_evicts_the_least_recently_used():
-    from pandas_nb.nn.model import ContextCache
+    from pandas_nb.nn.context import ContextCache
 
     cache = ContextCache()
     a, b, c = object(), object(), object()

@@ -11,7 +11,7 @@ import torch
 
 from conftest import bent_family, bent_identities
 from pandas_nb.dataset import save_dataset
-from pandas_nb.nn import PaNDaSConfig
+from pandas_nb.config import PaNDaSConfig
 from pandas_nb.train import TrainConfig, cli_main, evaluate_reconstruction, load_checkpoint, read_checkpoint, train
 
 TINY = PaNDaSConfig.preset("tiny")

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from conftest import bent_identities
-from pandas_nb.nn import PaNDaSConfig
+from pandas_nb.config import PaNDaSConfig
 from pandas_nb.train import TrainConfig, load_checkpoint, read_checkpoint, train
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,20 +16,20 @@ difference ``z(T) - z(S)``, and there is no exact identity at zero (``h(f, z_S)`
 network learned for the source). Giving the baseline either would make the locality comparison true
 by construction.
 
-**Interface.** The model has the methods of :class:`pandas_nb.nn.model.PaNDaS` that the training
-loop and :class:`pandas_nb.interpolate.Interpolator` call (``prepare``, ``local_features``,
-``shape_code``, ``shape_codes``, ``code``, ``decode``, ``decode_batch``, ``reconstruct``,
-``forward``), so it trains with :func:`pandas_nb.train.train` and interpolates through the same
-code path. One convention makes the Interpolator's codes mean what they should for a model whose
-code is not a difference: codes at the interface are **offsets from the source's code**,
-:meth:`NJF.code` returns ``z_T - z_S`` and :meth:`NJF.decode` feeds ``z_S + z`` to ``h``. Then the
-Interpolator's ``t z`` is the latent interpolation ``(1 - t) z_S + t z_T``, its masked code
-``M_j z`` is the per-face blend ``M_j z_T + (1 - M_j) z_S``, and pose-to-pose codes
+**Interface.** The model is a :class:`pandas_nb.nn.base.JacobianModel`, like
+:class:`pandas_nb.nn.model.PaNDaS`, so it trains with :func:`pandas_nb.train.train` and
+interpolates through the same code path. Its capabilities: a global code (``has_global_code``);
+no raw targets, no alignment and no identity at the zero code (the Interpolator takes the generic
+decode path). One convention makes the Interpolator's codes mean what they should for a model
+whose code is not a difference: codes at the interface are **offsets from the source's code**,
+:meth:`NJF.code` returns ``z_T - z_S`` and :meth:`NJF.code_jacobians` feeds ``z_S + z`` to ``h``.
+Then the Interpolator's ``t z`` is the latent interpolation ``(1 - t) z_S + t z_T``, its masked
+code ``M_j z`` is the per-face blend ``M_j z_T + (1 - M_j) z_S``, and pose-to-pose codes
 ``(1 - t) z_A + t z_B`` (offsets) are ``(1 - t) z_A + t z_B`` (absolute). The network only ever
 sees absolute codes: ``J = I + h(f, z_S + z)``, never an identity by construction.
 
-Contexts are :class:`pandas_nb.nn.model.MeshContext` objects without the spectral fields (``ops``,
-``face_evecs`` and ``evals`` are ``None``: no eigenbasis is computed), cached in memory by content.
+Contexts are the plain :class:`~pandas_nb.nn.context.SourceContext` (no eigenbasis is computed),
+cached in memory by content.
 
 >>> import torch
 >>> from pandas_nb.config import NJFConfig
@@ -48,13 +48,13 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from ..cache import content_key
-from ..config import NJF_PRESETS, NJFConfig
-from ..mesh import as_mesh_arrays, bounding_box_diagonal, face_areas, face_normals
+from ..config import NJFConfig
+from ..mesh import as_mesh_arrays, bounding_box_diagonal, face_areas, face_edges, face_normals
+from .base import JacobianModel
+from .context import EncodingContext, SourceContext
 from .generator import GroupNorm
-from .model import ContextCache, MeshContext
 
-__all__ = ["NJFConfig", "NJF_PRESETS", "PointNetEncoder", "NJFGenerator", "NJF"]
+__all__ = ["PointNetEncoder", "NJFGenerator", "NJF"]
 
 #: per-face input size: centroid (3) and normal (3)
 N_FEATURES = 6
@@ -105,125 +105,75 @@ class NJFGenerator(nn.Module):
         return torch.eye(3, dtype=A.dtype, device=A.device) + A
 
 
-class NJF(nn.Module):
+class NJF(JacobianModel):
     """The NJF-style model (see the module docstring). ``NJF(config: NJFConfig)``."""
 
     def __init__(self, config: NJFConfig | None = None, max_cached_contexts: int = 4096):
-        super().__init__()
-        self.config = NJFConfig() if config is None else config
-        c = self.config
-        self.f = PointNetEncoder(N_FEATURES, c.point_width, c.point_layers, c.code_dim)
-        self.h = NJFGenerator(N_FEATURES, c.code_dim, c.gen_width, c.gen_layers, c.gen_groups)
-        self.max_cached_contexts = int(max_cached_contexts)
-        self._contexts = ContextCache()
+        super().__init__(NJFConfig() if config is None else config, max_cached_contexts)
+        a = self.config.arch
+        self.f = PointNetEncoder(N_FEATURES, a.point_width, a.point_layers, a.code_dim)
+        self.h = NJFGenerator(N_FEATURES, a.code_dim, a.gen_width, a.gen_layers, a.gen_groups)
 
-    @property
-    def _dtype(self) -> torch.dtype:
-        return self.h.out.weight.dtype
-
-    @property
-    def _device(self) -> torch.device:
-        return self.h.out.weight.device
-
-    def _apply(self, fn, *args, **kwargs):  # .to()/.double(): contexts hold old-device tensors
-        self._contexts = ContextCache()
-        return super()._apply(fn, *args, **kwargs)
-
-    def clear_cache(self) -> None:
-        """Forget the in-memory mesh contexts."""
-        self._contexts.clear()
-
-    def prepare(self, V, F, cache_dir=None) -> MeshContext:
-        """A :class:`~pandas_nb.nn.model.MeshContext` of ``V (n, 3)``, ``F (m, 3)`` without spectral
-        operators (``cache_dir`` is accepted for the training loop's sake and unused: nothing is
-        cached on disk)."""
+    def prepare(self, V, F, cache_dir=None) -> SourceContext:
+        """The :class:`~pandas_nb.nn.context.SourceContext` of ``V (n, 3)``, ``F (m, 3)`` (``cache_dir``
+        is accepted for the training loop's sake and unused: nothing is cached on disk)."""
         V, F = as_mesh_arrays(V, F, "NJF.prepare")
-        dtype, device = self._dtype, self._device
-        key = content_key("njf-context", V, F, dtype=str(dtype), device=str(device), coord_scale=self.config.coord_scale)
-        hit = self._contexts.get(key)
-        if hit is not None:
-            return hit
         A = face_areas(V, F)
         if not A.sum() > 0:
             raise ValueError("NJF.prepare: the mesh has zero area")
-        centroid = (A[:, None] * V[F].mean(1)).sum(0) / A.sum()
-        t = lambda a, d=dtype: torch.tensor(np.asarray(a), dtype=d, device=device)  # noqa: E731
-        ctx = MeshContext(
-            V=V, F=F, key=key,
-            verts=t(V, torch.float64),
-            x_in=t((V - centroid) / self.config.coord_scale),
-            ops=None, face_areas=t(A), face_evecs=None, evals=None,
-            face_normals=t(face_normals(V, F), torch.float64),
-            edges=t(np.stack([V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]], axis=1), torch.float64),
-            bbox_diagonal=float(bounding_box_diagonal(V)),
-        )
-        return self._contexts.put(key, ctx, self.max_cached_contexts)
 
-    def local_features(self, ctx: MeshContext) -> torch.Tensor:
+        def build():
+            return SourceContext(
+                V=V, F=F, key=key,
+                verts=self._tensor(V, torch.float64),
+                x_in=self._network_input(V, (A[:, None] * V[F].mean(1)).sum(0) / A.sum()),
+                face_areas=self._tensor(A),
+                face_normals=self._tensor(face_normals(V, F), torch.float64),
+                edges=self._tensor(face_edges(V, F), torch.float64),
+                bbox_diagonal=float(bounding_box_diagonal(V)),
+            )
+
+        key = self._context_key("njf-context", V, F)
+        return self._cached_context(key, build)
+
+    def local_features(self, ctx: EncodingContext) -> torch.Tensor:
         """``f (m, 6)``: each face's centroid (network coordinates) and unit normal."""
         faces = torch.as_tensor(ctx.F, device=ctx.x_in.device)
         centroids = ctx.x_in[faces].mean(dim=1)
         return torch.cat([centroids, ctx.face_normals.to(ctx.x_in.dtype)], dim=-1)
 
-    def shape_code(self, ctx: MeshContext) -> torch.Tensor:
+    def shape_code(self, ctx: EncodingContext) -> torch.Tensor:
         """``z_T (r,)``: the PointNet code of a mesh (absolute, not a difference)."""
         return self.f(self.local_features(ctx))
 
-    def shape_codes(self, ctxs: list[MeshContext]) -> torch.Tensor:
+    def shape_codes(self, ctxs: list[EncodingContext]) -> torch.Tensor:
         """(B, r) :meth:`shape_code` of B meshes (one batched pass when they share a face count)."""
         if len({c.n_faces for c in ctxs}) == 1:
             return self.f(torch.stack([self.local_features(c) for c in ctxs]))
         return torch.stack([self.shape_code(c) for c in ctxs])
 
-    def code(self, ctx_S: MeshContext, ctx_T: MeshContext) -> torch.Tensor:
-        """``z_T - z_S (r,)``: the target's code as an offset from the source's (the interface
-        convention of the module docstring); zero when T is S."""
-        if ctx_T.key == ctx_S.key:
-            return torch.zeros(self.config.code_dim, dtype=self._dtype, device=self._device)
-        codes = self.shape_codes([ctx_S, ctx_T])
-        return codes[1] - codes[0]
-
     def jacobians(self, u: torch.Tensor, z_abs: torch.Tensor) -> torch.Tensor:
         """``J = I + h(f, z_T)`` for absolute codes ``(..., r)`` or per-face ``(..., m, r)``."""
-        return self.h(u, z_abs.to(device=self._device, dtype=self._dtype))
+        return self.h(u, z_abs.to(device=self.device, dtype=self.dtype))
 
-    def decode(self, ctx_S: MeshContext, z: torch.Tensor, u: torch.Tensor | None = None,
-               centroids: torch.Tensor | None = None, anchor=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Deform the source by the offset code ``z`` ((r,) or per face (m, r)): ``h`` sees ``z_S + z``.
-
-        Returns ``X (n, 3)`` float64 and ``J (m, 3, 3)``; translation as in
-        :meth:`pandas_nb.nn.model.PaNDaS.decode` (source centroids, ``centroids=`` or ``anchor=``).
-        """
-        if z.dim() not in (1, 2) or (z.dim() == 2 and z.shape[0] != ctx_S.n_faces):
-            raise ValueError(f"decode: z must be ({self.config.code_dim},) or ({ctx_S.n_faces}, {self.config.code_dim}), "
-                             f"got {tuple(z.shape)}")
-        X, J = self.decode_batch(ctx_S, z[None], u, None if centroids is None else centroids[None],
-                                 None if anchor is None else np.asarray(anchor)[None])
-        return X[0], J[0]
-
-    def decode_batch(self, ctx_S: MeshContext, Z: torch.Tensor, u: torch.Tensor | None = None,
-                     centroids: torch.Tensor | None = None, anchor=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Batched :meth:`decode`: ``Z`` (B, r) or (B, m, r) offsets; X (B, n, 3), J (B, m, 3, 3)."""
-        u = self.local_features(ctx_S) if u is None else u
+    def code_jacobians(self, ctx_S: SourceContext, u: torch.Tensor, z: torch.Tensor,
+                       batched: bool = False) -> torch.Tensor:
+        """``J = I + h(f, z_S + z)`` for offset codes ``z`` ((r,), (m, r); batched (B, r), (B, m, r))."""
+        Z = z if batched else z[None]
         z_S = self.shape_code(ctx_S)
-        Z = Z.to(device=self._device, dtype=self._dtype)
-        Z_abs = Z + (z_S if Z.dim() == 2 else z_S[None, None, :])
-        J = self.jacobians(u, Z_abs)
-        if not torch.isfinite(J).all():
-            return torch.full((Z.shape[0], ctx_S.n_vertices, 3), float("nan"), dtype=torch.float64,
-                              device=self._device), J
-        X = ctx_S.solver.solve_torch(J.to(torch.float64), centroids, anchor=anchor)
-        return X, J
+        J = self.jacobians(u, Z + (z_S if Z.dim() == 2 else z_S[None, None, :]))
+        return J if batched else J[0]
 
-    def reconstruct(self, ctx_S: MeshContext, ctx_Ts: list[MeshContext],
+    def reconstruct(self, ctx_S: SourceContext, ctx_Ts: list[EncodingContext],
                     centroids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Reconstruction of several targets of one source (what training calls): ``J = I + h(f_S, z_T)``
-        with each target's own code; X (B, n, 3), J (B, m, 3, 3); one solve."""
-        u = self.local_features(ctx_S)
-        J = self.jacobians(u, self.shape_codes(list(ctx_Ts)))
-        X = ctx_S.solver.solve_torch(J.to(torch.float64), centroids)
-        return X, J
+        with each target's own code; X (B, n, 3), J (B, m, 3, 3); one solve (NaN vertices for
+        non-finite Jacobians, as :meth:`pandas_nb.nn.model.PaNDaS.reconstruct`)."""
+        ctx_S = self._source(ctx_S, "reconstruct")
+        J = self.jacobians(self.local_features(ctx_S), self.shape_codes(list(ctx_Ts)))
+        return self._solve(ctx_S, J, centroids, nonfinite="nan"), J
 
-    def forward(self, ctx_S: MeshContext, ctx_T: MeshContext, centroids: torch.Tensor | None = None) -> torch.Tensor:
-        """``X (n, 3)``: the source deformed towards the target."""
+    def forward(self, ctx_S: SourceContext, ctx_T: EncodingContext, centroids: torch.Tensor | None = None) -> torch.Tensor:
+        """``X (n, 3)``: the source deformed towards the target, through :meth:`reconstruct` (the
+        target's absolute code, what training optimises)."""
         return self.reconstruct(ctx_S, [ctx_T], None if centroids is None else centroids[None])[0][0]

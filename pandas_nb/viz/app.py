@@ -196,7 +196,7 @@ class _ModelState:
         self.model = load_checkpoint(pretrained(name))
         V, F = self.gallery.V, self.gallery.F
         self.ctx = self.model.prepare(V, F)
-        self.interpolator = Interpolator(self.model, self.ctx, code=np.zeros(self.model.config.code_dim))
+        self.interpolator = Interpolator(self.model, self.ctx, code=np.zeros(self.model.config.arch.code_dim))
         self.codes = {}
 
     def code(self, target):
@@ -464,7 +464,7 @@ class DemoApp:
         st = self.state
         chosen = [(r, t) for r, t in assignment.items() if t is not None]
         if not chosen:
-            return np.zeros((len(st.gallery.F), st.model.config.code_dim))
+            return np.zeros((len(st.gallery.F), st.model.config.arch.code_dim))
         codes = np.stack([st.code(t) for _, t in chosen])
         return mix_codes(codes, np.stack([st.gallery.region(r) for r, _ in chosen]))
 
