@@ -46,7 +46,7 @@ from .mesh import as_mesh_arrays, face_areas, face_normals
 from .metrics import sample_surface
 
 __all__ = ["RigidAlignment", "procrustes", "principal_axes", "icp", "rigid_align", "fit_translation",
-           "refine_alignment", "align_to_source"]
+           "refine_alignment"]
 
 
 @dataclass(frozen=True)
@@ -329,9 +329,3 @@ def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, step_degrees: fl
             step /= 2.0
     return RigidAlignment(rotation=R, translation=best_t, residual=best, start="refined", residuals=tuple(tried))
 
-
-def align_to_source(V_T, F_T, V_S, F_S, **options) -> tuple[np.ndarray, RigidAlignment]:
-    """``(rigid_align(...).apply(V_T), the alignment)``: the target moved onto the source (see
-    :func:`rigid_align` for ``options``)."""
-    fit = rigid_align(V_T, F_T, V_S, F_S, **options)
-    return fit.apply(V_T), fit

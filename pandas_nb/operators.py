@@ -29,17 +29,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from . import cache
-from .cache import default_cache_dir
 from .mesh import as_mesh_arrays, face_areas, face_normals, vertex_normals
 
 __all__ = [
     "cotan_laplacian",
     "mass_matrix",
     "gradient_operator",
-    "face_areas",
-    "face_normals",
     "face_frames",
-    "vertex_normals",
     "vertex_frames",
     "vertex_to_face",
     "vertex_gradient_operator",
@@ -54,7 +50,6 @@ __all__ = [
     "robust_laplacian_and_mass",
     "compute_robust_operators",
     "robust_operators",
-    "default_cache_dir",
     "icosphere",
     "sphere_eigenvalues",
     "heat_diffusion",

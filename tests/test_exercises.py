@@ -6,7 +6,8 @@ import torch
 
 import data_synth
 from pandas_nb.mesh import face_areas
-from pandas_nb.operators import eigenbasis, vertex_normals, vertex_to_face
+from pandas_nb.mesh import vertex_normals
+from pandas_nb.operators import eigenbasis, vertex_to_face
 from pandas_nb.poisson import PoissonSolver
 from pandas_nb.spectral import moment_features
 from solutions import (appendix_a1, checks, lesson00, lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07,

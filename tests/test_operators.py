@@ -4,7 +4,7 @@ import pytest
 import scipy.sparse as sp
 
 from pandas_nb import operators as ops
-from pandas_nb.mesh import connected_components
+from pandas_nb.mesh import connected_components, face_areas, vertex_normals
 from pandas_nb.operators import (
     compute_eigenbasis,
     cotan_laplacian,
@@ -94,20 +94,20 @@ def test_gradient_of_linear_function_is_exact(name):
 def test_poisson_matrix_is_the_laplacian(name):
     V, F = MESHES[name]()
     G = gradient_operator(V, F)
-    A = sp.diags(np.tile(ops.face_areas(V, F), 3))
+    A = sp.diags(np.tile(face_areas(V, F), 3))
     np.testing.assert_allclose((G.T @ A @ G).toarray(), cotan_laplacian(V, F).toarray(), atol=1e-10)
 
 
 def test_mass_matrices_against_libigl_and_definitions():
     V, F = icosphere(2)
-    area = ops.face_areas(V, F).sum()
+    area = face_areas(V, F).sum()
     for kind, t in (("voronoi", igl.MASSMATRIX_TYPE_VORONOI), ("barycentric", igl.MASSMATRIX_TYPE_BARYCENTRIC)):
         M = mass_matrix(V, F, kind)
         np.testing.assert_allclose(M.toarray(), igl.massmatrix(V, F, t).toarray(), atol=1e-15)
         assert abs(M.diagonal().sum() - area) < 1e-12 * area
     # barycentric: a third of the incident areas
     bary = np.zeros(len(V))
-    np.add.at(bary, F.ravel(), np.repeat(ops.face_areas(V, F) / 3, 3))
+    np.add.at(bary, F.ravel(), np.repeat(face_areas(V, F) / 3, 3))
     np.testing.assert_allclose(mass_matrix(V, F, "barycentric").diagonal(), bary, rtol=1e-12)
     # voronoi on an all-acute mesh: (1/8) sum over incident edges |e|^2 (cot a + cot b)
     L = naive_cotan_laplacian(V, F)
@@ -138,9 +138,9 @@ def test_frames_are_orthonormal():
 def test_vertex_normals_match_libigl_and_frames_refuse_isolated_vertices():
     V, F = ellipsoid(2)
     ref = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
-    np.testing.assert_allclose(ops.vertex_normals(V, F), ref, atol=1e-12)
+    np.testing.assert_allclose(vertex_normals(V, F), ref, atol=1e-12)
     V2 = np.vstack([V, [[5.0, 5.0, 5.0]]])  # an unreferenced vertex: normal 0, no tangent frame
-    np.testing.assert_array_equal(ops.vertex_normals(V2, F)[-1], 0.0)
+    np.testing.assert_array_equal(vertex_normals(V2, F)[-1], 0.0)
     with pytest.raises(ValueError, match="no incident face"):
         ops.vertex_frames(V2, F)
 
@@ -299,13 +299,13 @@ def test_robust_laplacian_of_a_clean_mesh_is_the_cotangent_laplacian():
 def test_point_cloud_normals_are_consistently_oriented():
     V, F = ellipsoid(3)
     N = ops.point_cloud_normals(V)
-    cos = (N * ops.vertex_normals(V, F)).sum(1)
+    cos = (N * vertex_normals(V, F)).sum(1)
     assert cos.min() > 0.95  # outward everywhere, like the mesh's
-    flipped = ops.point_cloud_normals(V, reference=-ops.vertex_normals(V, F))
+    flipped = ops.point_cloud_normals(V, reference=-vertex_normals(V, F))
     np.testing.assert_allclose(flipped, -N, atol=1e-12)
     # two separate pieces are oriented each on its own
     V2, F2 = two_components()
-    cos2 = (ops.point_cloud_normals(V2) * ops.vertex_normals(V2, F2)).sum(1)
+    cos2 = (ops.point_cloud_normals(V2) * vertex_normals(V2, F2)).sum(1)
     assert cos2.min() > 0.9
 
 
