@@ -56,7 +56,7 @@ def step_seconds(V0, F, poses, steps: int, batch: int) -> tuple[float, float]:
         t = time.process_time()
         X, J = model.reconstruct(ctx_S, batch_ctx, ctx_S.component_centroids(targets))
         loss, _ = pandas_loss(X, targets, J, ctx_S.edges, torch.stack([c.face_normals for c in batch_ctx]),
-                              cfg.lambda_n, cfg.coord_scale, 0.0, None, ctx_S.face_normals)
+                              cfg.loss.lambda_n, cfg.arch.coord_scale, 0.0, None, ctx_S.face_normals)
         opt.zero_grad()
         loss.backward()
         opt.step()

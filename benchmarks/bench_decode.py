@@ -101,7 +101,8 @@ def main(argv=None) -> dict:
         model = load_checkpoint(args.ckpt)
         model_name = f"checkpoint {args.ckpt}"
     else:
-        from pandas_nb.nn.model import PaNDaS, PaNDaSConfig
+        from pandas_nb.config import PaNDaSConfig
+        from pandas_nb.nn.model import PaNDaS
 
         torch.manual_seed(0)
         model = PaNDaS(PaNDaSConfig.preset(args.preset))

@@ -46,7 +46,7 @@ from .mesh import as_mesh_arrays, face_areas, face_normals
 from .metrics import sample_surface
 
 __all__ = ["RigidAlignment", "procrustes", "principal_axes", "icp", "rigid_align", "fit_translation",
-           "refine_alignment"]
+           "RotationSearch", "refine_alignment"]
 
 
 @dataclass(frozen=True)
@@ -272,9 +272,28 @@ def fit_translation(P, surface_V, surface_F, t0=None, trim: float = 0.9, iterati
     return t, res
 
 
-def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, step_degrees: float = 8.0,
-                     min_step_degrees: float = 1.0, max_evaluations: int = 60, trim: float = 0.9,
-                     n_samples: int = 1000, seed: int = 0) -> RigidAlignment:
+@dataclass(frozen=True)
+class RotationSearch:
+    """How :func:`refine_alignment` searches: the compass steps and the sampled energy.
+
+    Attributes:
+        step_degrees: first step about each axis.
+        min_step_degrees: the search stops when the step is halved below this.
+        max_evaluations: it also stops after this many reconstructions.
+        trim: fraction of the closest target points the energy keeps (:func:`fit_translation`).
+        n_samples: target points (area-uniform samples of a mesh, a subset of a cloud).
+        seed: their sampling seed.
+    """
+
+    step_degrees: float = 8.0
+    min_step_degrees: float = 1.0
+    max_evaluations: int = 60
+    trim: float = 0.9
+    n_samples: int = 1000
+    seed: int = 0
+
+
+def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, search: RotationSearch | None = None) -> RigidAlignment:
     r"""Rotation of a target chosen by analysis by synthesis: the frame in which a model explains it best.
 
     A target in another pose than the source cannot be aligned to the source rigidly (the parts
@@ -287,9 +306,9 @@ def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, step_degrees: fl
 
     the trimmed RMS distance of the rotated target's points to that reconstruction
     (:func:`fit_translation`). :func:`refine_alignment` minimises ``E`` by a compass search over
-    rotation vectors: from ``rotation``, try ``step_degrees`` about each of the three axes in both
-    directions, move to the best improvement, halve the step when none improves, stop below
-    ``min_step_degrees`` or after ``max_evaluations`` reconstructions.
+    rotation vectors (settings: :class:`RotationSearch`): from ``rotation``, try ``step_degrees``
+    about each of the three axes in both directions, move to the best improvement, halve the step
+    when none improves, stop below ``min_step_degrees`` or after ``max_evaluations`` reconstructions.
 
     Args:
         V_T, F_T: the target (``F_T=None`` for a point cloud).
@@ -298,14 +317,16 @@ def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, step_degrees: fl
             translation) and decode on the source (one batch per search step).
         F_S: (m, 3) the source's faces (the connectivity of ``X``).
         rotation: (3, 3) start (default the identity), e.g. from :func:`rigid_align`.
+        search: :class:`RotationSearch` (``None``: its defaults).
 
     Returns:
         :class:`RigidAlignment` with ``residual = E(R)`` and ``start = "refined"``; its
         ``translation`` puts the target on ``X(R)``; ``residuals`` lists ``E`` at the start and
         at every rotation tried.
     """
+    search = RotationSearch() if search is None else search
     F_S = np.asarray(F_S, dtype=np.int64)
-    P, _ = _target_points(np.asarray(V_T, dtype=np.float64), F_T, int(n_samples), seed)
+    P, _ = _target_points(np.asarray(V_T, dtype=np.float64), F_T, int(search.n_samples), search.seed)
     R = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
     tried: list = []
 
@@ -313,13 +334,13 @@ def refine_alignment(V_T, F_T, reconstruct, F_S, rotation=None, step_degrees: fl
         X = np.asarray(reconstruct(np.stack(Rs)), dtype=np.float64)
         if X.ndim != 3 or len(X) != len(Rs) or X.shape[2] != 3 or not np.isfinite(X).all():
             raise ValueError(f"refine_alignment: reconstruct must return finite (B, n, 3) vertices, got {X.shape}")
-        out = [fit_translation(P @ Rk.T, Xk, F_S, trim=trim, iterations=2)[::-1] for Rk, Xk in zip(Rs, X)]
+        out = [fit_translation(P @ Rk.T, Xk, F_S, trim=search.trim, iterations=2)[::-1] for Rk, Xk in zip(Rs, X)]
         tried.extend(e for e, _ in out)
         return out
 
     best, best_t = energies([R])[0]
-    step = np.radians(step_degrees)
-    while step >= np.radians(min_step_degrees) and len(tried) < max_evaluations:
+    step = np.radians(search.step_degrees)
+    while step >= np.radians(search.min_step_degrees) and len(tried) < search.max_evaluations:
         trials = [(_rotation(sgn * step * axis) @ R) for axis in np.eye(3) for sgn in (1.0, -1.0)]
         results = energies(trials)
         k = int(np.argmin([r[0] for r in results]))

@@ -191,7 +191,7 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
         :class:`~pandas_nb.align.RigidAlignment` ``x -> R x + t`` (its ``residual`` is the
         refinement's energy, in coordinate units).
     """
-    from .align import refine_alignment, rigid_align
+    from .align import RotationSearch, refine_alignment, rigid_align
 
     F_T = ctx_T.F if isinstance(ctx_T, SourceContext) else None  # a raw target: its points only
     with torch.no_grad():
@@ -202,13 +202,13 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
             Z = model.shape_codes([model.moved(ctx_T, R) for R in rotations]) - zS
             return _to_numpy(model.decode_batch(ctx_S, Z, u=u)[0])
 
-        fits = [refine_alignment(ctx_T.V, F_T, reconstruct, ctx_S.F, max_evaluations=max_evaluations)]
+        search = RotationSearch(max_evaluations=max_evaluations)
+        fits = [refine_alignment(ctx_T.V, F_T, reconstruct, ctx_S.F, search=search)]
         if starts == "axes":
             geo = rigid_align(ctx_T.V, F_T, ctx_S.V, ctx_S.F, trim=0.5)
             apart = np.degrees(np.arccos(np.clip((np.trace(geo.rotation @ fits[0].rotation.T) - 1) / 2, -1, 1)))
             if geo.angle_degrees > 10.0 and apart > 10.0:
-                fits.append(refine_alignment(ctx_T.V, F_T, reconstruct, ctx_S.F, rotation=geo.rotation,
-                                             max_evaluations=max_evaluations))
+                fits.append(refine_alignment(ctx_T.V, F_T, reconstruct, ctx_S.F, rotation=geo.rotation, search=search))
         elif starts != "identity":
             raise ValueError(f"align_target: starts must be 'identity' or 'axes', got {starts!r}")
     best = fits[0]
@@ -280,7 +280,7 @@ class Interpolator:
         fast: cache ``h(u, 0)``, run the generator only on faces with a non-zero code
             (:meth:`~pandas_nb.nn.generator.JacobianGenerator.jacobians_at`) and solve in numpy (see
             the module docstring); ``False`` calls ``model.decode_batch`` (also used for a model
-            whose generator has no ``jacobians_at`` method).
+            without ``identity_at_zero_code``, :mod:`pandas_nb.nn.base`).
         start: a start pose A (same kinds as ``target``): the frames then go from A to the target,
             with the code ``z_A + t M (z - z_A)`` (see the module docstring). ``None``: from the
             source (``z_A = 0``).

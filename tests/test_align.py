@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pandas_nb.align import fit_translation, icp, principal_axes, procrustes, refine_alignment, rigid_align
+from pandas_nb.align import (RotationSearch, fit_translation, icp, principal_axes, procrustes, refine_alignment,
+                             rigid_align)
 
 from conftest import blob
 
@@ -93,7 +94,8 @@ def test_refine_alignment_finds_the_frame_a_reconstruction_prefers(shapes):
         return np.broadcast_to(V, (len(rotations), *V.shape))
 
     # steps down to 1/4 degree; every point counts (no holes here, see above)
-    fit = refine_alignment(V2 @ R.T + 1.0, F2, reconstruct, F, min_step_degrees=0.25, max_evaluations=200, trim=1.0)
+    fit = refine_alignment(V2 @ R.T + 1.0, F2, reconstruct, F,
+                           search=RotationSearch(min_step_degrees=0.25, max_evaluations=200, trim=1.0))
     assert _angle(fit.rotation @ R) < 0.7  # 0.41 measured: the coarse copy's chords
     assert fit.residual < 0.3 * fit.residuals[0]  # 0.013 against 0.056 at the start
     assert calls[0] == 1 and set(calls[1:]) == {6}

@@ -9,7 +9,7 @@ from pandas_nb.config import PaNDaSConfig
 from pandas_nb.mesh import face_areas
 from pandas_nb.nn import PaNDaS
 from pandas_nb.operators import compute_eigenbasis, icosphere
-from pandas_nb.operators import vertex_to_face as face_values
+from pandas_nb.operators import vertex_to_face
 from pandas_nb.spectral import (DESCRIPTORS, BandDescriptor, GramDescriptor, MagnitudeDescriptor, MaxPool, MeanPool,
                                 SignedDescriptor, SpectralAggregator, band_sizes, band_weights, make_descriptor,
                                 default_band_max, eigenvalue_groups, gram_scaling,
@@ -23,7 +23,7 @@ from conftest import bend, finger
 def sphere2():
     V, F = icosphere(2)
     eb = compute_eigenbasis(V, F, 16)
-    fe = face_values(F, eb.evecs)
+    fe = vertex_to_face(F, eb.evecs)
     return V, F, eb, torch.as_tensor(face_areas(V, F)), torch.as_tensor(fe)
 
 
@@ -208,7 +208,7 @@ def _ellipse_descriptor(agg, eps):
     eb = compute_eigenbasis(V, F, 16)
     c = V[F].mean(1)
     b = torch.as_tensor(np.stack([c[:, 0], c[:, 1] + 0.5 * c[:, 0] ** 2, c[:, 2] * c[:, 0]], 1))
-    return agg(b, torch.as_tensor(face_areas(V, F)), torch.as_tensor(face_values(F, eb.evecs)), torch.as_tensor(eb.evals))
+    return agg(b, torch.as_tensor(face_areas(V, F)), torch.as_tensor(vertex_to_face(F, eb.evecs)), torch.as_tensor(eb.evals))
 
 
 def test_bands_are_continuous_across_an_eigenvalue_crossing():

@@ -9,7 +9,7 @@ For a source S and a target T (see ``docs/design.md``, "The method, in the code'
   ``z_j = 0`` get exactly the identity Jacobian.
 
 Inputs of both feature networks are the vertex positions, centred at the area-weighted centroid
-and divided by ``config.coord_scale`` (set by training to the source's bounding-box diagonal), so
+and divided by ``config.arch.coord_scale`` (set by training to the source's bounding-box diagonal), so
 the code does not depend on where the mesh sits in space. Jacobians are unitless, so the decoded
 shape has the source's units.
 
@@ -35,7 +35,7 @@ itself. Callers use such a model as any other.
 >>> model = PaNDaS(PaNDaSConfig.preset("tiny"))
 >>> V, F = icosphere(1)
 >>> ctx = model.prepare(V, F, cache_dir=False)
->>> X, J = model.decode(ctx, torch.zeros(model.config.code_dim))
+>>> X, J = model.decode(ctx, torch.zeros(model.config.arch.code_dim))
 >>> bool(torch.equal(J, torch.eye(3).expand(len(F), 3, 3))), bool((X - torch.as_tensor(V)).abs().max() < 1e-10)
 (True, True)
 """

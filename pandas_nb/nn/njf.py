@@ -3,7 +3,7 @@ r"""An NJF-style baseline (Neural Jacobian Fields, Aigerman et al. 2022): ``J = 
 What PaNDaS is compared with when the network, not the geometry, does the interpolation:
 
 * per-face features of the source, ``f_j = (c_j, n_j)`` (m, 6): the face centroid (centred at the
-  surface centroid, divided by ``config.coord_scale``) and the unit face normal;
+  surface centroid, divided by ``config.arch.coord_scale``) and the unit face normal;
 * a global code of the target, PointNet-style: the same six numbers on every face of T go through
   a shared MLP ``point_layers x (Linear(point_width), ReLU)``, a max over the faces and a linear
   layer, ``z_T`` in ``R^r``. Any connectivity works (a scan's faces are its points);
@@ -37,7 +37,7 @@ cached in memory by content.
 >>> model = NJF(NJFConfig.preset("tiny")).eval()
 >>> V, F = icosphere(1)
 >>> ctx = model.prepare(V, F)
->>> X, J = model.decode(ctx, torch.zeros(model.config.code_dim))
+>>> X, J = model.decode(ctx, torch.zeros(model.config.arch.code_dim))
 >>> bool(torch.equal(J, torch.eye(3).expand(len(F), 3, 3)))   # untrained: the last layer is zero
 True
 """
