@@ -44,7 +44,6 @@ True
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 import torch.nn as nn
 
