@@ -106,7 +106,7 @@ def run_interpolate(args: argparse.Namespace) -> int:
     from .frames import write_frames
     from .interpolate import Interpolator
     from .masks import load_mask
-    from .mesh import load_mesh, load_target
+    from .mesh import load_mesh, load_target, same_connectivity
 
     if args.frames < 2:
         raise ValueError(f"--frames must be >= 2 (the frames include t = 0 and t = 1), got {args.frames}")
@@ -126,7 +126,7 @@ def run_interpolate(args: argparse.Namespace) -> int:
     def connectivity(F):
         if F is None:
             return "point cloud (encoded through the robust Laplacian)"
-        if F.shape == F_S.shape and np.array_equal(F_S, F):
+        if same_connectivity(F_S, F):
             return "same as source"
         return "different (encoded on its own mesh)"
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from .config import PaNDaSConfig
 from .dataset import Dataset
+from .mesh import same_connectivity
 from .resolution import ResolutionMap, coarse_map
 
 __all__ = ["COARSE_ABOVE", "COARSE_FACES", "default_encode_faces", "encoder_resolution", "coarse_dataset",
@@ -75,7 +76,7 @@ def encoder_resolution(model_config, n_faces: int, requested: int | None = None)
                                   or not (requested == 0 or requested >= 4)):
         raise ValueError(f"--encode-faces: the coarse faces must be an integer >= 4 (0: full resolution), "
                          f"got {requested!r}")
-    k = int(requested) if requested is not None else model_config.encode_faces or default_encode_faces(n_faces)
+    k = int(requested) if requested is not None else model_config.resolution.encode_faces or default_encode_faces(n_faces)
     return dataclasses.replace(model_config, encode_faces=k)
 
 
@@ -91,7 +92,7 @@ def coarse_dataset(ds, R: ResolutionMap) -> Dataset:
     Raises:
         ValueError: ``R`` was made for another connectivity than ``ds.F``.
     """
-    if R.F.shape != ds.F.shape or not np.array_equal(R.F, ds.F):
+    if not same_connectivity(R.F, ds.F):
         raise ValueError(f"coarse_dataset: the map was made for a mesh of {len(R.F)} faces that is not the "
                          f"dataset's connectivity ({len(ds.F)} faces)")
     V = R.to_coarse(ds.V)
@@ -127,13 +128,13 @@ def at_encoder_resolution(ds, model_config) -> tuple:
         ``{"coarse_faces", "coarse_vertices", "fine_faces", "fine_vertices", "decimation",
         "decimation_seconds"}``.
     """
-    if not isinstance(model_config, PaNDaSConfig) or model_config.encode_faces == 0:
+    if not isinstance(model_config, PaNDaSConfig) or model_config.resolution.encode_faces == 0:
         return ds, model_config, None
-    k = model_config.encode_faces
+    k = model_config.resolution.encode_faces
     if len(ds.F) <= k:
         return ds, dataclasses.replace(model_config, encode_faces=0), None
     t0 = time.perf_counter()
-    R = coarse_map(ds.V[ds.source_index], ds.F, k, model_config.decimation)
+    R = coarse_map(ds.V[ds.source_index], ds.F, k, model_config.resolution.decimation)
     cds = coarse_dataset(ds, R)
     info = {"coarse_faces": int(len(R.F_c)), "coarse_vertices": int(len(R.V_c)), "fine_faces": int(len(ds.F)),
             "fine_vertices": int(ds.V.shape[1]), "decimation": R.method,

@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh import MESH_SUFFIXES, degenerate_faces, load_mesh, validate_mesh
+from .mesh import MESH_SUFFIXES, degenerate_faces, load_mesh, same_connectivity, validate_mesh
 
 __all__ = ["FORMAT", "VERSION", "save_npz", "array_fingerprint", "Scan", "Remeshed", "Dataset",
            "save_dataset", "load_dataset"]
@@ -611,7 +611,7 @@ def _load_mesh_folder(path, val_fraction=0.1, test_fraction=0.1, split_seed=0, s
         V, F = load_mesh(os.path.join(path, f), validate=False)
         if F0 is None:
             F0 = F
-        elif F.shape != F0.shape or not np.array_equal(F, F0):
+        elif not same_connectivity(F, F0):
             raise ValueError(f"{path}/{f}: connectivity differs from {files[0]} (all meshes must share F)")
         elif len(V) != len(Vs[0]):
             raise ValueError(f"{path}/{f}: {len(V)} vertices, {files[0]} has {len(Vs[0])}")

@@ -1,7 +1,7 @@
 r"""What a training step draws from: the mesh contexts of a dataset's poses, grouped by source, and
 the seeded draws of a step.
 
-A :class:`ContextBank` prepares the :class:`~pandas_nb.nn.model.MeshContext` of every pose it is
+A :class:`ContextBank` prepares the :class:`~pandas_nb.nn.context.SourceContext` of every pose it is
 given once (operators cached on disk by :mod:`pandas_nb.operators`; under DDP the processes share
 that work, :func:`prepare_shared`) and groups the poses by their source (``Dataset.source_of``):
 one :class:`Group` per identity, each with its own source context and Poisson factorisation.

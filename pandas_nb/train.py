@@ -4,7 +4,7 @@ One step draws one source and ``batch_size`` targets of it from the train split 
 source's connectivity, so they share its Poisson factorisation and local features ``u``),
 reconstructs every target from its code and minimises :func:`pandas_nb.losses.pandas_loss`.
 A dataset with several sources (identities, ``Dataset.source_of``) has one group of targets per
-source, each with its own :class:`~pandas_nb.nn.model.MeshContext`; a step picks a group with
+source, each with its own :class:`~pandas_nb.nn.context.SourceContext`; a step picks a group with
 probability proportional to its number of training targets (:mod:`pandas_nb.sampler`). Optional
 groups and encodings on other triangulations come from the dataset's ``remeshed/`` variants
 (:mod:`pandas_nb.augment`, :attr:`TrainConfig.remeshed_sources` and :attr:`TrainConfig.augment_faces`).
@@ -12,7 +12,7 @@ The Poisson solve gets each target's component means, so translation is given, n
 (:mod:`pandas_nb.losses`). Operators of every mesh are precomputed once (and cached on disk by
 :mod:`pandas_nb.operators`; under DDP the ranks share that work).
 
-A model whose ``config.encode_faces`` is below the source's face count trains on the dataset
+A model whose ``config.resolution.encode_faces`` is below the source's face count trains on the dataset
 carried to that coarse resolution (:func:`pandas_nb.coarse.at_encoder_resolution`, the first step
 of :func:`train`) and is applied on the full mesh; its metrics add ``"full_resolution"``, the test
 poses decoded on the full mesh (:func:`pandas_nb.evaluate.evaluate_full_resolution`).
@@ -42,9 +42,8 @@ Threads: on a CPU shared with other work, two OpenMP threads per process can be 
 slower than one (threads spin-wait for each other); use ``--threads 1`` and, for two cores,
 ``torchrun --nproc_per_node 2``.
 
-Checkpoints are written and read by :mod:`pandas_nb.checkpoint` (this module re-exports
-``save_checkpoint``, ``read_checkpoint`` and ``load_checkpoint``); the configurations live in
-:mod:`pandas_nb.config` (re-exported here: ``TrainConfig``, ``PaNDaSConfig``, ``PRESETS``).
+Checkpoints are written and read by :mod:`pandas_nb.checkpoint`; the configurations live in
+:mod:`pandas_nb.config`.
 """
 
 from __future__ import annotations
@@ -63,18 +62,17 @@ import torch
 import torch.nn as nn
 
 from . import distributed
-from .checkpoint import (CHECKPOINT_FORMAT, build_model, config_kind, load_checkpoint, model_from_checkpoint,
+from .checkpoint import (build_model, config_kind, model_from_checkpoint,
                          read_checkpoint, save_checkpoint)
 from .coarse import at_encoder_resolution, encoder_resolution
 from .config import PRESETS, PaNDaSConfig, TrainConfig
 from .evaluate import sheets
 from .losses import pandas_loss
-from .mesh import bounding_box_diagonal
+from .mesh import bounding_box_diagonal, same_connectivity
 from .nn.model import PaNDaS
 from .sampler import ContextBank, identity_of_source, spread, step_generator
 
 __all__ = [
-    "TrainConfig",
     "TrainResult",
     "Run",
     "StepLog",
@@ -84,12 +82,8 @@ __all__ = [
     "validate",
     "save_run",
     "train",
-    "save_checkpoint",
-    "read_checkpoint",
-    "load_checkpoint",
     "cli_main",
     "report",
-    "CHECKPOINT_FORMAT",
 ]
 
 
@@ -188,7 +182,7 @@ def _codes_of(model, ctxs) -> torch.Tensor:
     for b, c in enumerate(ctxs):
         for g in groups:
             ref = ctxs[g[0]]
-            if ref.F.shape == c.F.shape and len(ref.V) == len(c.V) and np.array_equal(ref.F, c.F):
+            if same_connectivity(ref.F, c.F, len(ref.V), len(c.V)):
                 g.append(b)
                 break
         else:
@@ -218,10 +212,11 @@ class _ReconstructionLoss(nn.Module):
             X, J = self.model.reconstruct(ctx_S, ctx_Ts, centroids)
         else:
             codes = _codes_of(self.model, [ctx_S, *ctx_codes])
-            X, J = self.model.decode_batch(ctx_S, codes[1:] - codes[:1], self.model.local_features(ctx_S), centroids)
+            X, J = self.model.decode_batch(ctx_S, codes[1:] - codes[:1], self.model.local_features(ctx_S), centroids,
+                                           nonfinite="nan")
         cfg = self.model.config
-        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.lambda_n, cfg.coord_scale,
-                           cfg.lambda_j, J_target, ctx_S.face_normals)
+        return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.loss.lambda_n, cfg.arch.coord_scale,
+                           cfg.loss.lambda_j, J_target, ctx_S.face_normals)
 
 
 # -------------------------------------------------------------------------------- the parts
@@ -237,7 +232,7 @@ def _model_config(ds, model_config, tc: TrainConfig, checkpoint):
         raise ValueError(f"resume: {checkpoint['path']} was trained on data {fp}, this dataset is {ds.fingerprint}")
     given = model_config
     if given is not None and tc.normalize_scale:  # the stored config has the data's scale filled in
-        given = dataclasses.replace(given, coord_scale=checkpoint["model_config"].coord_scale)
+        given = dataclasses.replace(given, coord_scale=checkpoint["model_config"].arch.coord_scale)
     if given is not None and given != checkpoint["model_config"]:
         raise ValueError(f"resume: model config differs from the checkpoint's ({checkpoint['model_config']})")
     return checkpoint["model_config"]
@@ -275,10 +270,9 @@ def start_run(ds, model_config, train_config: TrainConfig, checkpoint: dict | No
         metrics = {"resumed_fresh_optimizer": True} if opt_state is None and start > 0 else {}
         metrics.update(checkpoint["metrics"])
         before = metrics.get("train_seconds", 0.0)
-    if tc.augment_faces and tc.augment_fraction > 0 and not all(
-            hasattr(model, a) for a in ("shape_codes", "decode_batch", "local_features")):
+    if tc.augment_faces and tc.augment_fraction > 0 and not model.has_global_code:
         raise ValueError(f"train: scan-like target encodings (augment_faces) need a model with a global code "
-                         f"(shape_codes, decode_batch, local_features); {type(model).__name__} has none")
+                         f"(has_global_code); {type(model).__name__} has none")
     model.to(torch.device("cpu") if device is None else device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if opt_state:
@@ -306,7 +300,7 @@ def train_step(run: Run, bank: ContextBank, loss_module: nn.Module, train_config
     augment = tc.augment_fraction if tc.augment_faces else 0.0
     grp, pick, enc = bank.draw(step_generator(tc.seed, rank, step), tc.batch_size, augment)
     ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick,
-                                                             with_jacobians=run.model.config.lambda_j > 0)
+                                                             with_jacobians=run.model.config.loss.lambda_j > 0)
     codes = None if enc is None else [c if e is None else e for c, e in zip(ctxs, enc)]
     loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes)
     used = (time.perf_counter() - run.loop_start) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0

@@ -12,35 +12,11 @@ import numpy as np
 import pytest
 
 from pandas_nb.demo import server_settings, voila_argv
-from pandas_nb.demo.app import DemoApp, displacement_outside, output_path, read_mask_upload
+from pandas_nb.demo.app import DemoApp, output_path, read_mask_upload
+from pandas_nb.metrics import displacement_outside
 
 
 # ----------------------------------------------------------------------------- locality number
-def test_displacement_outside_against_a_hand_computation():
-    rng = np.random.default_rng(0)
-    from pandas_nb.operators import icosphere
-
-    V, F = icosphere(2)
-    V = V * [2.0, 1.0, 0.5]
-    X = V + 0.01 * rng.standard_normal(V.shape)
-    mask = np.where(V[F, 0].mean(1) > 0.8, rng.uniform(0.1, 1.0, len(F)), 0.0)
-    d = displacement_outside(X, V, F, mask)
-    # by hand: a vertex is outside when no face that contains it has a non-zero mask value
-    outside = [i for i in range(len(V)) if all(mask[j] == 0 for j in range(len(F)) if i in F[j])]
-    diag = np.sqrt(sum((V[:, k].max() - V[:, k].min()) ** 2 for k in range(3)))
-    moved = [np.sqrt(sum((X[i, k] - V[i, k]) ** 2 for k in range(3))) / diag for i in range(len(V))]
-    assert d["n_outside"] == len(outside) and 0 < len(outside) < len(V)
-    assert d["mean_outside"] == pytest.approx(np.mean([moved[i] for i in outside]), rel=1e-12)
-    assert d["max_outside"] == pytest.approx(max(moved[i] for i in outside), rel=1e-12)
-    inside = sorted(set(range(len(V))) - set(outside))
-    assert d["mean_inside"] == pytest.approx(np.mean([moved[i] for i in inside]), rel=1e-12)
-    full = displacement_outside(X, V, F, np.ones(len(F)))
-    assert full["n_outside"] == 0 and np.isnan(full["mean_outside"])
-    with pytest.raises(ValueError, match="mask_faces"):
-        displacement_outside(X, V, F, np.ones(len(F) + 1))
-
-
-# ----------------------------------------------------------------------------- files
 def test_output_path_stays_in_the_folder(tmp_path):
     out = tmp_path / "out"
     assert output_path(out, "a.npy", ".npy") == (out / "a.npy").resolve()

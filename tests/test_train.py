@@ -11,9 +11,10 @@ import torch
 
 from conftest import bent_family, bent_identities
 from pandas_nb.dataset import save_dataset
-from pandas_nb.nn import PaNDaSConfig
+from pandas_nb.checkpoint import load_checkpoint, read_checkpoint
+from pandas_nb.config import PaNDaSConfig, TrainConfig
 from pandas_nb.evaluate import evaluate_reconstruction
-from pandas_nb.train import TrainConfig, cli_main, load_checkpoint, read_checkpoint, train
+from pandas_nb.train import cli_main, train
 
 TINY = PaNDaSConfig.preset("tiny")
 

@@ -9,8 +9,10 @@ import pytest
 import torch
 
 from conftest import bent_identities
-from pandas_nb.nn import PaNDaSConfig
-from pandas_nb.train import TrainConfig, load_checkpoint, read_checkpoint, train
+from pandas_nb.config import PaNDaSConfig
+from pandas_nb.checkpoint import load_checkpoint, read_checkpoint
+from pandas_nb.config import TrainConfig
+from pandas_nb.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}

@@ -9,7 +9,7 @@ it shows only take the arrays and callables given to them. For the chosen model 
 - three views with one camera: the source coloured by the mask (the :class:`~pandas_nb.viz.MaskEditor`'s
   view: double-click to place the geodesic ball), the learned masked interpolation
   :math:`\gamma(t) = \mathrm{decode}(u,\, t\, M z)` and the target, with a Play button and a t slider;
-- the locality of the edit as a number, updated with every frame (:func:`displacement_outside`);
+- the locality of the edit as a number, updated with every frame (:func:`pandas_nb.metrics.displacement_outside`);
 - pose mixing region by region, :math:`z_j = \sum_i M_{i,j} z_i` over the gallery's regions
   (:func:`pandas_nb.interpolate.mix_codes`), in a fourth view;
 - saving the mask (``.npy``) and the frames (a frame folder, :mod:`pandas_nb.frames`, plus what the
@@ -37,56 +37,19 @@ from ..frames import write_frames
 from ..gallery import check_demo_models, load_gallery
 from ..interpolate import Interpolator, encode, mix_codes
 from ..masks import mask_from_array
-from ..mesh import bounding_box_diagonal, save_mesh
-from ..poisson import untouched_vertices
+from ..mesh import save_mesh
+from ..metrics import displacement_outside
 from ..viz import MaskEditor, PoseMixer
 from ..viz.mask import mask_colors
 from ..viz.viewer import Viewer, make_camera
 
-__all__ = ["DemoApp", "DemoModel", "close_tree", "displacement_outside", "output_path", "read_mask_upload"]
+__all__ = ["DemoApp", "DemoModel", "close_tree", "output_path", "read_mask_upload"]
 
 #: RGB of the target view (plain numbers: a colour name would import matplotlib on the first view)
 TARGET_RGB = (0.79, 0.72, 0.61)
 
 
 # ----------------------------------------------------------------------------- plain functions
-def displacement_outside(X, V, F, mask_faces):
-    """How far the vertices outside a mask moved, relative to the source's bounding-box diagonal.
-
-    A vertex is outside when none of its faces has a non-zero mask value (the vertices the model
-    leaves untouched, :func:`pandas_nb.poisson.untouched_vertices`); the others are inside.
-
-    Args:
-        X: (n, 3) deformed vertices; V: (n, 3) source vertices; F: (m, 3) faces.
-        mask_faces: (m,) per-face mask in [0, 1].
-
-    Returns:
-        dict with ``n_outside`` (int), ``mean_outside`` and ``max_outside`` (``||X_i - V_i|| / diag``
-        over the outside vertices, NaN when there is none), ``mean_inside`` (NaN when none).
-
-    >>> V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
-    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
-    >>> X = V + [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, np.sqrt(2)]]
-    >>> d = displacement_outside(X, V, F, np.array([0.0, 1.0]))
-    >>> d["n_outside"], round(d["mean_outside"], 6), round(d["mean_inside"], 6)
-    (1, 0.0, 0.333333)
-    """
-    X = np.asarray(X, dtype=np.float64)
-    V = np.asarray(V, dtype=np.float64)
-    if X.shape != V.shape:
-        raise ValueError(f"X must have the shape of V {V.shape}, got {X.shape}")
-    F = np.asarray(F, dtype=np.int64)
-    mask_faces = np.asarray(mask_faces, dtype=np.float64)
-    if mask_faces.shape != (len(F),):
-        raise ValueError(f"mask_faces must have shape ({len(F)},), got {mask_faces.shape}")
-    d = np.linalg.norm(X - V, axis=1) / bounding_box_diagonal(V)
-    outside = untouched_vertices(F, mask_faces > 0, len(V))
-    return {"n_outside": int(outside.sum()),
-            "mean_outside": float(d[outside].mean()) if outside.any() else float("nan"),
-            "max_outside": float(d[outside].max()) if outside.any() else float("nan"),
-            "mean_inside": float(d[~outside].mean()) if (~outside).any() else float("nan")}
-
-
 def output_path(folder, name, suffix=None):
     """The path ``folder/name``, refused unless it stays inside ``folder``.
 
@@ -209,7 +172,7 @@ class DemoModel:
         self.model = load_checkpoint(pretrained(name))
         V, F = self.gallery.V, self.gallery.F
         self.ctx = self.model.prepare(V, F)
-        self.interpolator = Interpolator(self.model, self.ctx, code=np.zeros(self.model.config.code_dim))
+        self.interpolator = Interpolator(self.model, self.ctx, code=np.zeros(self.model.config.arch.code_dim))
         self.codes = {}
 
     def code(self, target):
@@ -470,7 +433,7 @@ class DemoApp:
         st = self.state
         chosen = [(r, t) for r, t in assignment.items() if t is not None]
         if not chosen:
-            return np.zeros((len(st.gallery.F), st.model.config.code_dim))
+            return np.zeros((len(st.gallery.F), st.model.config.arch.code_dim))
         codes = np.stack([st.code(t) for _, t in chosen])
         return mix_codes(codes, np.stack([st.gallery.region(r) for r, _ in chosen]))
 
