@@ -49,11 +49,10 @@ WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 WIDGET_TEXT = "3D view (run the notebook for the interactive widget)"
 OBJECT_REPR = re.compile(r"^<[\w.]+ (object( at 0x[0-9a-f]+)?|at 0x[0-9a-f]+)>$")   # <x.Image object>, <Generator at 0x7f..>
 NOTEBOOK_METADATA = ("kernelspec", "language_info")
-WIDGETS = NOTEBOOKS / "widgets"
+CELL_METADATA = ("tags",)
 SIDECAR_FORMAT = 1
 HARVEST_CODE = "from pandas_nb.viz.embed import harvest\nharvest(Out)"
 HARVEST_MIME = "application/vnd.pandas-nb.embed+json"     # pandas_nb.viz.embed.HARVEST_MIME
-CELL_METADATA = ("tags",)
 
 
 def notebook_paths(names=()) -> list[Path]:

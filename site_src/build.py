@@ -51,7 +51,8 @@ NPM = {
 }
 #: members of each tarball that the site uses (prefix in the tarball -> folder under _static/vendor/)
 VENDORED = {
-    "html-manager": [(r"package/dist/(libembed-amd\.js|[0-9a-f]{20}\.(?:woff2?|ttf|eot|svg))$", "html-manager"),
+    # (Font Awesome as woff2 and woff: what browsers of today take; the site draws Play's icons as text)
+    "html-manager": [(r"package/dist/(libembed-amd\.js|[0-9a-f]{20}\.woff2?)$", "html-manager"),
                      (r"package/(LICENSE)$", "html-manager")],
     "requirejs": [(r"package/(require\.js|LICENSE)$", "requirejs")],
     "mathjax": [(r"package/es5/(tex-svg\.js|(?:input/tex/extensions|ui|a11y|sre)/.+)$", "mathjax"),

@@ -188,6 +188,38 @@ def test_make_notebooks_sidecar_keys_entries_by_saved_output():
     assert mk.sidecar_path(REPO / "notebooks" / "A1_widgets_tour.ipynb") == REPO / "notebooks" / "widgets" / "A1_widgets_tour.json"
 
 
+@pytest.mark.slow
+def test_make_notebooks_harvests_the_widgets_in_the_kernel(tmp_path):
+    """A real kernel: a view, a player and a mask editor give a view, a player with its frames and a
+    picture, keyed by the saved outputs."""
+    import nbformat
+
+    from pandas_nb.viz.embed import HARVEST_MIME
+
+    mk = _mk()
+    assert mk.HARVEST_MIME == HARVEST_MIME
+    setup = ("import numpy as np\nfrom pandas_nb import viz\nfrom pandas_nb.operators import icosphere\n"
+             "V, F = icosphere(1)")
+    cells = [setup, "viz.plot(V, F)", "viz.InterpolationPlayer(V, F, frames=np.stack([V, 1.5 * V, 2 * V]))",
+             "viz.MaskEditor(V, F, radius=0.5)", "x = 1"]
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells],
+                                  metadata={"kernelspec": {"name": "python3", "display_name": "Python 3"}})
+    path = tmp_path / "tiny.ipynb"
+    nbformat.write(nb, path)
+    saved, side = mk.execute(path, timeout=300)
+    assert mk.problems(saved) == []
+    assert [(e["cell"], e["output"], e["kind"]) for e in side["outputs"]] == [(1, 0, "view"), (2, 0, "player"),
+                                                                             (3, 0, "picture")]
+    assert all(e["source"] == mk.source_hash(saved.cells[e["cell"]]) for e in side["outputs"])
+    player = side["outputs"][1]["player"]
+    assert player["shape"][0] == 3 and player["t"] == [0.0, 0.5, 1.0]
+    assert player["slider"] in side["outputs"][1]["state"]
+    json.dumps(side, allow_nan=False)
+    report = embed.merge(json.loads(nbformat.writes(saved)), side, picture_text=mk.WIDGET_TEXT,
+                         source_hash=mk.source_hash, sidecar_format=mk.SIDECAR_FORMAT)
+    assert [r["shown"] for r in report] == ["view", "player", "picture"]
+
+
 def _notebook(mk):
     cells = [_code("viz.plot(V, F)"), _code("player"), _code("editor"), _code("row"), _code("new")]
     for i, cell in enumerate(cells):
@@ -344,6 +376,8 @@ def test_site_builds_in_time_with_every_page(built_site):
     largest = max(pages, key=pages.get)
     assert pages[largest] <= PAGE_BYTES, f"{largest} is {pages[largest] / 1e6:.1f} MB"
     assert (built_site["out"] / build.MARKER).is_file()
+    # a second build needs no network: the tarballs are in the cache, npm is not called
+    assert sorted(build.fetch(REPO / ".cache" / "site", npm="no-such-npm-here")) == sorted(build.NPM)
 
 
 @pytest.mark.slow
