@@ -258,18 +258,23 @@ def sphinx(srcdir: Path, out: Path, doctrees: Path, static: Path, jobs: int = 2)
         raise SiteError(f"sphinx-build failed (exit {code}); its warnings are above")
 
 
-def replace_folder(out: Path) -> None:
-    """Remove ``out`` when it is an earlier build (it has the :data:`MARKER` file) or empty.
+def replace_folder_check(out: Path) -> None:
+    """Check that ``out`` may be replaced: missing, empty, or an earlier build (it has the
+    :data:`MARKER` file).
 
     Raises:
         SiteError: ``out`` exists and is something else.
     """
-    if not out.exists():
-        return
-    if out.is_dir() and ((out / MARKER).is_file() or not any(out.iterdir())):
-        shutil.rmtree(out)
+    if not out.exists() or (out.is_dir() and ((out / MARKER).is_file() or not any(out.iterdir()))):
         return
     raise SiteError(f"{out} exists and is not a site built by this script (no {MARKER}): remove it or choose --out")
+
+
+def replace_folder(out: Path) -> None:
+    """Remove ``out`` after :func:`replace_folder_check` (nothing when it is missing)."""
+    replace_folder_check(out)
+    if out.exists():
+        shutil.rmtree(out)
 
 
 def page_sizes(out: Path) -> dict:
@@ -279,17 +284,24 @@ def page_sizes(out: Path) -> dict:
 
 def build(out: Path, cache: Path, notebooks=None, jobs: int = 2, npm: str = "npm") -> dict:
     """Build the site into ``out`` (see the module doc); return the :func:`stage` report with
-    ``pages`` (:func:`page_sizes`), ``vendored`` (files per package) and ``seconds``."""
+    ``pages`` (:func:`page_sizes`), ``vendored`` (files per package) and ``seconds``.
+
+    Sphinx writes into a temporary folder (myst-nb puts its ``jupyter_execute`` folder beside its
+    output), which replaces ``out`` when the build succeeded."""
     t0 = time.perf_counter()
     out = Path(out).resolve()
-    replace_folder(out)
+    replace_folder_check(out)                  # before the work: refuse early
     tarballs = fetch(Path(cache).resolve(), npm)
     with tempfile.TemporaryDirectory(prefix="pandas-nb-site-") as tmp:
         tmp = Path(tmp)
         report = stage(tmp / "src", notebooks)
         report["vendored"] = vendor(tarballs, tmp / "static")
-        sphinx(tmp / "src", out, tmp / "doctrees", tmp / "static", jobs)
-    (out / MARKER).write_text("built by python -m site_src.build; replaced by the next build\n", encoding="utf-8")
+        sphinx(tmp / "src", tmp / "html", tmp / "doctrees", tmp / "static", jobs)
+        (tmp / "html" / MARKER).write_text("built by python -m site_src.build; replaced by the next build\n",
+                                           encoding="utf-8")
+        replace_folder(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(tmp / "html"), str(out))
     report["pages"] = page_sizes(out)
     report["seconds"] = time.perf_counter() - t0
     return report
