@@ -588,6 +588,9 @@ def test_site_page_in_the_browser(built_site, served, site_browser, page_name):
         side = _mk().sidecar_path(REPO / "notebooks" / f"{stem}.ipynb")
         assert side.is_file(), (f"{side.relative_to(REPO)} is missing: run `python scripts/make_notebooks.py {stem}` "
                                 "(it writes the notebook and its widget sidecar)")
+        stale = [r for r in built_site["widgets"][stem] if r["why"] and "notebooks/widgets" in r["why"]]
+        assert not stale, (f"{side.relative_to(REPO)} does not fit the notebook ({stale[0]['why']}): "
+                           f"run `python scripts/make_notebooks.py {stem}`")
     counts = _counts(built_site, page_name)
     ctx, page, watch = _open(site_browser, served + page_name)
     try:
