@@ -91,7 +91,7 @@ def player_frames(player, budget: int = FRAME_BUDGET) -> dict:
     if budget <= 0:
         raise ValueError(f"player_frames: budget must be a positive number of bytes, got {budget}")
     v = player.viewer
-    if not v.flat:
+    if not v.shading.flat:
         raise ValueError("player_frames: the middle view is smooth-shaded (flat=False); only flat views embed")
     K = len(player.ts)
     count = int(max(2, min(K, budget // (v.V.size * 4))))
@@ -124,7 +124,7 @@ def describe(obj, budget: int = FRAME_BUDGET) -> dict:
 
     name = type(obj).__name__
     if isinstance(obj, InterpolationPlayer):
-        if not obj.viewer.flat:
+        if not obj.viewer.shading.flat:
             return {"kind": "picture", "object": name, "reason": "its smooth shading is recomputed in Python"}
         _wire_links(obj.row.wireframe_box, obj.row.viewers)
         out = {"kind": "player", "object": name, "player": player_frames(obj, budget)}
