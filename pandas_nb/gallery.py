@@ -8,7 +8,9 @@ nothing else is needed, no generator and no download.
 
 File format (``numpy.savez_compressed``, no pickles):
 
-- ``V (n, 3) float64`` source vertices, ``F (m, 3) int32`` faces,
+- ``V (n, 3) float64`` source vertices, ``F (m, 3) int32`` faces; or, instead of both, ``mesh () str``
+  naming a mesh shipped with the package (``"ict_face"``: :func:`pandas_nb.data.load_ict_face`'s
+  neutral face), which :func:`save_gallery` writes when the source is that mesh,
 - ``labels (n,) int16`` part of every vertex (-1 where the model has no parts) and ``part_names (P,) str``,
 - ``region_names (R,) str`` and ``regions (R, m) float32`` per-face masks in [0, 1] for pose mixing,
 - ``target_names (T,) str`` and ``displacements (T, n, 3) float32``: target ``i`` is ``V + displacements[i]``
@@ -42,6 +44,7 @@ GALLERY_DIR = Path(__file__).resolve().parent / "galleries"
 #: the models :func:`demo_models` lists first, in this order
 FIRST_MODELS = ("hand", "body", "face", "ict_face")
 
+_MESHES = ("ict_face",)
 _ARRAYS = ("V", "F", "labels", "part_names", "region_names", "regions", "target_names", "displacements",
            "thumbnails", "thumbnail_sizes", "view", "ball", "description")
 
@@ -131,18 +134,32 @@ def check_demo_models(models=None, folder: str | os.PathLike | None = None) -> l
     return models
 
 
+def _shipped_mesh(name: str):
+    from .data import load_ict_face
+
+    face = load_ict_face()
+    return face.neutral, face.faces
+
+
 def save_gallery(path: str | os.PathLike, gallery: Gallery) -> Path:
-    """Write ``gallery`` to ``path`` (.npz, compressed, in the format of the module docstring)."""
+    """Write ``gallery`` to ``path`` (.npz, compressed, in the format of the module docstring); a
+    source that is a mesh shipped with the package is written as its name."""
     path = Path(path)
     check_gallery(gallery)
+    mesh = {}
+    for name in _MESHES:
+        V, F = _shipped_mesh(name)
+        if np.array_equal(gallery.V, V) and np.array_equal(gallery.F, F):
+            mesh = {"mesh": np.array(name)}
     n = len(gallery.V)
     labels = np.full(n, -1, np.int16) if gallery.labels is None else np.asarray(gallery.labels, np.int16)
     sizes = np.array([len(b) for b in gallery.thumbnails], np.int64)
     blob = np.frombuffer(b"".join(gallery.thumbnails), np.uint8)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.npz")
+    vertices = mesh or {"V": np.asarray(gallery.V, np.float64), "F": np.asarray(gallery.F, np.int32)}
     np.savez_compressed(
-        tmp, V=np.asarray(gallery.V, np.float64), F=np.asarray(gallery.F, np.int32), labels=labels,
+        tmp, **vertices, labels=labels,
         part_names=np.array(gallery.part_names, dtype=str), region_names=np.array(gallery.region_names, dtype=str),
         regions=np.asarray(gallery.regions, np.float32), target_names=np.array(gallery.target_names, dtype=str),
         displacements=np.asarray(gallery.displacements, np.float32), thumbnails=blob, thumbnail_sizes=sizes,
@@ -167,10 +184,15 @@ def load_gallery(name: str, folder: str | os.PathLike | None = None) -> Gallery:
         raise ValueError(f"no gallery {name!r} in {folder}; galleries: {', '.join(gallery_names(folder)) or 'none'}")
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in _ARRAYS if k not in z.files]
+            wanted = [k for k in _ARRAYS if k not in ("V", "F")] if "mesh" in z.files else list(_ARRAYS)
+            missing = [k for k in wanted if k not in z.files]
             if missing:
                 raise ValueError(f"lacks the arrays {missing}")
-            a = {k: z[k] for k in _ARRAYS}
+            a = {k: z[k] for k in wanted}
+            if "mesh" in z.files:
+                if str(z["mesh"]) not in _MESHES:
+                    raise ValueError(f"names an unknown shipped mesh {str(z['mesh'])!r}; known: {list(_MESHES)}")
+                a["V"], a["F"] = _shipped_mesh(str(z["mesh"]))
     except (OSError, EOFError) as err:
         raise ValueError(f"{path}: not a readable gallery file ({err})") from err
     except ValueError as err:

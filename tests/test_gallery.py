@@ -94,3 +94,25 @@ def test_demo_models_need_a_checkpoint_and_a_gallery(tmp_path):
     for name in ("face", "hand", "tiny"):
         save_gallery(tmp_path / f"{name}.npz", _tiny(name))
     assert demo_models(tmp_path) == ["hand", "face"]          # no checkpoint named "tiny"
+
+
+def test_a_gallery_of_a_shipped_mesh_names_it_instead_of_storing_it(tmp_path):
+    """The ICT face gallery stores ``mesh = "ict_face"`` instead of the 9409 vertices and 18460
+    faces, and loads the same source; a file naming an unknown mesh is refused."""
+    from pandas_nb.data import load_ict_face
+    from pandas_nb.gallery import save_gallery
+
+    g = load_gallery("ict_face")
+    face = load_ict_face()
+    assert np.array_equal(g.V, face.neutral) and np.array_equal(g.F, face.faces)
+    with np.load(GALLERY_DIR / "ict_face.npz") as z:
+        assert "V" not in z.files and str(z["mesh"]) == "ict_face"
+    out = save_gallery(tmp_path / "ict_face.npz", g)
+    again = load_gallery("ict_face", tmp_path)
+    assert np.array_equal(again.V, g.V) and np.array_equal(again.displacements, g.displacements)
+    with np.load(out) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["mesh"] = np.array("cat")
+    np.savez_compressed(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match="unknown shipped mesh 'cat'"):
+        load_gallery("bad", tmp_path)
