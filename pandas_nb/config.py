@@ -40,7 +40,7 @@ from typing import ClassVar
 
 import numpy as np
 
-__all__ = ["PaNDaSArchitecture", "NJFArchitecture", "LossConfig", "ResolutionConfig", "ComposedConfig",
+__all__ = ["Plateau", "PaNDaSArchitecture", "NJFArchitecture", "LossConfig", "ResolutionConfig", "ComposedConfig",
            "PaNDaSConfig", "PRESETS", "NJFConfig", "NJF_PRESETS", "TrainConfig"]
 
 
@@ -173,14 +173,27 @@ class LossConfig:
             ``arch.coord_scale``: the paper's weight on raw coordinates is ``lambda_n * coord_scale**2``
             (see :mod:`pandas_nb.losses`).
         lambda_j: weight of the optional tangent Jacobian term (0: the paper's loss).
+        vertex_weighting: ``"uniform"`` (the paper's vertex term, every vertex alike) or
+            ``"motion"`` (each vertex weighted by the inverse of how far it moves over its source's
+            training targets, so that small motions, a face's brows beside its jaw, count as much
+            as large ones; :func:`pandas_nb.losses.motion_weights`).
+        motion_floor: with ``"motion"``, a vertex that moves less than this fraction of the mean
+            motion is weighted as if it moved that much (the weights are at most ``1 / motion_floor``
+            times those of an average vertex).
     """
 
     lambda_n: float = 1e-5
     lambda_j: float = 0.0
+    vertex_weighting: str = "uniform"
+    motion_floor: float = 0.1
 
     def __post_init__(self):
         if not (self.lambda_n >= 0 and self.lambda_j >= 0):
             raise ValueError(f"LossConfig: lambda_n and lambda_j must be >= 0, got {self.lambda_n!r}, {self.lambda_j!r}")
+        if self.vertex_weighting not in ("uniform", "motion"):
+            raise ValueError(f"LossConfig.vertex_weighting must be 'uniform' or 'motion', got {self.vertex_weighting!r}")
+        if not 0 < self.motion_floor <= 1:
+            raise ValueError(f"LossConfig.motion_floor must be in (0, 1], got {self.motion_floor!r}")
 
 
 @dataclass
@@ -370,6 +383,16 @@ class TrainConfig:
             (4: a 2000-step run on ~30 meshes of ~2k faces takes about 7 minutes of one quiet core).
         lr: peak AdamW learning rate; warmup: linear warm-up steps; lr_min_ratio: the cosine
             schedule ends at ``lr * lr_min_ratio``.
+        schedule: ``"cosine"`` (the learning rate falls from ``lr`` to ``lr * lr_min_ratio`` over
+            ``steps``, or over the time budget) or ``"plateau"`` (it stays at ``lr`` until the
+            validation error has not fallen by ``min_improvement`` (relative) for ``patience``
+            validations in a row, then is multiplied by ``lr_decay``; after ``max_decays`` such
+            drops, the next plateau ends the run, and the weights of the best validation are
+            kept). ``steps`` and ``time_budget`` stay caps of a plateau run.
+        patience, min_improvement, lr_decay, max_decays: the plateau rule (see ``schedule``).
+        compile: run the Jacobian generator of training steps through ``torch.compile`` (needs a
+            C++ compiler; about 1.2x faster steps on CPU after about 30 s of compilation per
+            process, ``benchmarks/bench_train_step.py``); inference is not compiled.
         weight_decay: AdamW weight decay. grad_clip: max gradient norm (0: off).
         val_every: validate (and write the checkpoint) every this many steps, and at the end.
         max_val_shapes: validation uses at most this many val shapes (the first ones).
@@ -395,6 +418,12 @@ class TrainConfig:
     lr: float = 2e-3
     warmup: int = 50
     lr_min_ratio: float = 0.02
+    schedule: str = "cosine"
+    patience: int = 3
+    min_improvement: float = 0.01
+    lr_decay: float = 0.3
+    max_decays: int = 3
+    compile: bool = False
     weight_decay: float = 1e-4
     grad_clip: float = 1.0
     val_every: int = 200
@@ -432,6 +461,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.time_budget must be >= 0 seconds, got {self.time_budget}")
         if self.device not in ("cpu", "cuda"):
             raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda', got {self.device!r}")
+        if self.schedule not in ("cosine", "plateau"):
+            raise ValueError(f"TrainConfig.schedule must be 'cosine' or 'plateau', got {self.schedule!r}")
+        if self.patience < 1 or self.max_decays < 0 or not 0 < self.lr_decay < 1 or not 0 <= self.min_improvement < 1:
+            raise ValueError("TrainConfig: patience >= 1, max_decays >= 0, lr_decay in (0, 1) and "
+                             "min_improvement in [0, 1) for the plateau schedule")
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -443,12 +477,64 @@ class TrainConfig:
             raise ValueError(f"TrainConfig: unknown settings {unknown}")
         return cls(**d)
 
-    def lr_at(self, step: int, fraction: float | None = None) -> float:
+    def lr_at(self, step: int, fraction: float | None = None, scale: float = 1.0) -> float:
         """Learning rate of ``step``: linear warm-up, then cosine from ``lr`` to ``lr * lr_min_ratio``
-        over the steps (or over ``fraction`` in [0, 1] of a time budget, when given)."""
+        over the steps (or over ``fraction`` in [0, 1] of a time budget, when given); with the
+        ``"plateau"`` schedule ``lr * scale`` after the warm-up (``scale``: the product of the
+        drops so far, :class:`Plateau`)."""
         if step < self.warmup:
             return self.lr * (step + 1) / self.warmup
+        if self.schedule == "plateau":
+            return self.lr * scale
         span = max(1, self.steps - self.warmup)
         frac = min(1.0, (step - self.warmup) / span if fraction is None else max(0.0, fraction))
         lo = self.lr * self.lr_min_ratio
         return lo + 0.5 * (self.lr - lo) * (1.0 + math.cos(math.pi * frac))
+
+
+@dataclass
+class Plateau:
+    """The state of the ``"plateau"`` schedule (:attr:`TrainConfig.schedule`), JSON-able so that a
+    resumed run continues it: the learning-rate ``scale``, the ``best`` validation error and its
+    ``best_step``, the validations without improvement (``bad``), the drops so far (``decays``)
+    and whether the run has ``stopped``.
+
+    >>> tc = TrainConfig(schedule="plateau", patience=2, max_decays=1, lr_decay=0.5)
+    >>> p = Plateau()
+    >>> [p.update(v, step, tc) for step, v in enumerate([1.0, 0.9, 0.9, 0.9, 0.8, 0.8, 0.8])]
+    ['best', 'best', 'wait', 'drop', 'best', 'wait', 'stop']
+    >>> p.scale, p.best, p.best_step, p.stopped
+    (0.5, 0.8, 4, True)
+    """
+
+    scale: float = 1.0
+    best: float = float("inf")
+    best_step: int = 0
+    bad: int = 0
+    decays: int = 0
+    stopped: bool = False
+
+    def update(self, error: float, step: int, tc: TrainConfig) -> str:
+        """Take the validation ``error`` of ``step``: ``"best"`` (a new best, by more than
+        ``tc.min_improvement`` relative), ``"wait"``, ``"drop"`` (the learning rate falls) or
+        ``"stop"`` (a plateau after ``tc.max_decays`` drops)."""
+        if error < self.best * (1.0 - tc.min_improvement):
+            self.best, self.best_step, self.bad = float(error), int(step), 0
+            return "best"
+        self.bad += 1
+        if self.bad < tc.patience:
+            return "wait"
+        if self.decays >= tc.max_decays:
+            self.stopped = True
+            return "stop"
+        self.scale *= tc.lr_decay
+        self.decays += 1
+        self.bad = 0
+        return "drop"
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "Plateau":
+        return cls(**(d or {}))

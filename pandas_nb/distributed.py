@@ -21,7 +21,7 @@ import torch.distributed as dist
 import torch.nn as nn
 
 __all__ = ["rank_and_world", "world_from_env", "start_process_group", "stop_process_group", "device_for_rank",
-           "barrier", "all_mean", "wrap", "replica_max_abs_diff"]
+           "barrier", "all_mean", "from_rank0", "wrap", "replica_max_abs_diff"]
 
 
 def rank_and_world() -> tuple[int, int]:
@@ -92,6 +92,15 @@ def all_mean(values: torch.Tensor) -> torch.Tensor:
     if world > 1:
         dist.all_reduce(out)
     return out / world
+
+
+def from_rank0(values: torch.Tensor) -> torch.Tensor:
+    """Rank 0's ``values`` on every process (a new tensor; the tensor itself in one process):
+    how a decision taken on rank 0 (the validation, the schedule) reaches the others."""
+    out = values.clone()
+    if rank_and_world()[1] > 1:
+        dist.broadcast(out, src=0)
+    return out
 
 
 def wrap(module: nn.Module, device: torch.device) -> nn.Module:

@@ -42,15 +42,37 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["vertex_mse", "jacobian_normals", "normal_cosine_loss", "tangent_jacobian_mse", "pandas_loss",
-           "rms_over_diag"]
+__all__ = ["vertex_mse", "motion_weights", "jacobian_normals", "normal_cosine_loss", "tangent_jacobian_mse",
+           "pandas_loss", "rms_over_diag"]
 
 
-def vertex_mse(X: torch.Tensor, T: torch.Tensor, scale: float = 1.0) -> torch.Tensor:
-    """Mean over vertices, coordinates (and batch) of ``((X - T) / scale) ** 2``; X, T (..., n, 3)."""
+def vertex_mse(X: torch.Tensor, T: torch.Tensor, scale: float = 1.0, weights: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean over vertices, coordinates (and batch) of ``w_i ((X - T) / scale) ** 2``; X, T (..., n, 3);
+    ``weights`` (n,) with mean 1 (default: all 1, the plain mean)."""
     if X.shape != T.shape:
         raise ValueError(f"vertex_mse: X and T must have the same shape, got {tuple(X.shape)} and {tuple(T.shape)}")
-    return (((X - T) / scale) ** 2).mean()
+    sq = ((X - T) / scale) ** 2
+    if weights is None:
+        return sq.mean()
+    if weights.shape != (X.shape[-2],):
+        raise ValueError(f"vertex_mse: weights must be ({X.shape[-2]},), got {tuple(weights.shape)}")
+    return (sq * weights.to(sq.dtype)[:, None]).mean()
+
+
+def motion_weights(source: torch.Tensor, targets: torch.Tensor, floor: float = 0.1) -> torch.Tensor:
+    """(n,) vertex weights of ``vertex_weighting="motion"``: the inverse of each vertex's RMS motion
+    ``sigma_i`` over ``targets (K, n, 3)`` from ``source (n, 3)`` (both centred on their vertex
+    means), with ``sigma_i`` at least ``floor`` times the mean motion, normalised to mean 1.
+
+    >>> S = torch.zeros(3, 3, dtype=torch.float64)
+    >>> T = torch.tensor([[[1.0, 0, 0], [-1.0, 0, 0], [0, 0, 0]]], dtype=torch.float64)
+    >>> [round(w, 6) for w in motion_weights(S, T, floor=0.5).tolist()]  # sigma 1, 1, 0; the floor: 1/3
+    [0.6, 0.6, 1.8]
+    """
+    d = (targets - targets.mean(-2, keepdim=True)) - (source - source.mean(-2, keepdim=True))
+    sigma = (d ** 2).sum(-1).mean(0).sqrt()
+    w = 1.0 / sigma.clamp_min(floor * float(sigma.mean()))
+    return w / w.mean()
 
 
 def jacobian_normals(J: torch.Tensor, edges: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
@@ -85,7 +107,7 @@ def tangent_jacobian_mse(J: torch.Tensor, J_target: torch.Tensor, source_normals
 
 
 def pandas_loss(X, T, J, edges, target_normals, lambda_n: float, scale: float = 1.0,
-                lambda_j: float = 0.0, J_target=None, source_normals=None):
+                lambda_j: float = 0.0, J_target=None, source_normals=None, vertex_weights=None):
     """Total loss and its parts: ``(loss, {"mse", "normal", "jacobian"})`` (see the module docstring).
 
     Args:
@@ -94,8 +116,9 @@ def pandas_loss(X, T, J, edges, target_normals, lambda_n: float, scale: float = 
         scale: length unit of the vertex term.
         lambda_j: weight of the optional Jacobian term; it needs ``J_target (B, m, 3, 3)`` and
             ``source_normals (m, 3)``.
+        vertex_weights: optional (n,) weights of the vertex term (:func:`motion_weights`).
     """
-    mse = vertex_mse(X, T.to(X.dtype), scale)
+    mse = vertex_mse(X, T.to(X.dtype), scale, vertex_weights)
     normal = normal_cosine_loss(J, edges, target_normals)
     total = mse + lambda_n * normal.to(mse.dtype)
     jac = torch.zeros((), dtype=mse.dtype, device=mse.device)

@@ -130,6 +130,7 @@ class ContextBank:
             for s in sources]
         self.enc: dict = {}
         self._jac: dict = {}
+        self._weights: dict = {}
         self._source_of_key = {int(k): g.source for g in self.groups for k in g.keys}
         if tc is not None and (tc.remeshed_sources or (tc.augment_faces and tc.augment_fraction > 0)):
             self._add_variants(tc, cache_dir, progress)
@@ -221,6 +222,17 @@ class ContextBank:
             if all(e is None for e in enc):
                 enc = None
         return grp, pick, enc
+
+    def motion_weights(self, grp: Group, floor: float) -> torch.Tensor:
+        """(n,) vertex weights of the source of ``grp`` from the motion of its training targets
+        (:func:`pandas_nb.losses.motion_weights`), computed once per group."""
+        from .losses import motion_weights
+
+        key = (grp.name, float(floor))
+        if key not in self._weights:
+            targets = torch.stack([self.ctx[int(k)].verts for k in grp.keys])
+            self._weights[key] = motion_weights(grp.source.verts, targets, floor).to(grp.source.face_areas.dtype)
+        return self._weights[key]
 
     def jacobians(self, i: int) -> torch.Tensor:
         """(m, 3, 3) exact Jacobians of the map source -> target ``i`` (model dtype), computed once."""

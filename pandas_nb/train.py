@@ -20,7 +20,9 @@ poses decoded on the full mesh (:func:`pandas_nb.evaluate.evaluate_full_resoluti
 The parts of :func:`train`, each usable alone: :func:`start_run` (a fresh model or the state of a
 checkpoint), :func:`train_step` (one optimiser step, returns its :class:`StepLog`),
 :func:`log_step` (the curves), :func:`validate` (the validation scores,
-:func:`pandas_nb.evaluate.evaluate_reconstruction`) and :func:`save_run`.
+:func:`pandas_nb.evaluate.evaluate_reconstruction`), :func:`schedule_step` (the ``"plateau"``
+schedule after a validation: drop the learning rate, keep the best weights, stop) and
+:func:`save_run`.
 
 Validation and the final metrics decode every pose from its own source and report the error per
 identity (``"per_identity"``); ``metrics["test_identities"]`` scores the identities that the
@@ -65,7 +67,7 @@ from . import distributed
 from .checkpoint import (build_model, config_kind, model_from_checkpoint,
                          read_checkpoint, save_checkpoint)
 from .coarse import at_encoder_resolution, encoder_resolution
-from .config import PRESETS, PaNDaSConfig, TrainConfig
+from .config import PRESETS, PaNDaSConfig, Plateau, TrainConfig
 from .evaluate import sheets
 from .losses import pandas_loss
 from .mesh import bounding_box_diagonal, same_connectivity
@@ -80,6 +82,7 @@ __all__ = [
     "train_step",
     "log_step",
     "validate",
+    "schedule_step",
     "save_run",
     "train",
     "cli_main",
@@ -99,7 +102,7 @@ class TrainResult:
 
 def _fresh_curves() -> dict:
     return {"step": [], "loss": [], "mse": [], "normal": [], "jacobian": [], "lr": [], "val_step": [],
-            "val_rms_over_diag": []}
+            "val_rms_over_diag": [], "val_seconds": []}
 
 
 @dataclass
@@ -117,6 +120,8 @@ class Run:
         seconds_before: training seconds of earlier sessions; t0: when this session's clock
             started; loop_start: when its step loop started (the time budget's clock).
         val_rms: the last validation's RMS/diag mean (NaN before the first).
+        plateau: the state of the ``"plateau"`` schedule (:class:`~pandas_nb.config.Plateau`), or
+            None; best_state: the weights of its best validation so far (rank 0).
     """
 
     model: nn.Module
@@ -129,6 +134,8 @@ class Run:
     t0: float = field(default_factory=time.perf_counter)
     loop_start: float = field(default_factory=time.perf_counter)
     val_rms: float = float("nan")
+    plateau: Plateau | None = None
+    best_state: dict | None = None
 
     def seconds(self) -> float:
         """Training seconds so far, earlier sessions included."""
@@ -196,8 +203,8 @@ def _codes_of(model, ctxs) -> torch.Tensor:
 
 
 class _ReconstructionLoss(nn.Module):
-    """``forward(ctx_S, ctx_Ts, targets (B,n,3), centroids (B,C,3), normals (B,m,3), J_target, ctx_codes)
-    -> (loss, parts)``.
+    """``forward(ctx_S, ctx_Ts, targets (B,n,3), centroids (B,C,3), normals (B,m,3), J_target, ctx_codes,
+    vertex_weights) -> (loss, parts)``.
 
     ``ctx_codes`` (optional): the meshes to encode instead of ``ctx_Ts`` (e.g. scan-like versions
     of the targets, of another connectivity); the loss stays on ``targets``. A module so that
@@ -207,7 +214,7 @@ class _ReconstructionLoss(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None, ctx_codes=None):
+    def forward(self, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None, ctx_codes=None, vertex_weights=None):
         if ctx_codes is None:
             X, J = self.model.reconstruct(ctx_S, ctx_Ts, centroids)
         else:
@@ -216,7 +223,7 @@ class _ReconstructionLoss(nn.Module):
                                            nonfinite="nan")
         cfg = self.model.config
         return pandas_loss(X, targets, J, ctx_S.edges, normals, cfg.loss.lambda_n, cfg.arch.coord_scale,
-                           cfg.loss.lambda_j, J_target, ctx_S.face_normals)
+                           cfg.loss.lambda_j, J_target, ctx_S.face_normals, vertex_weights)
 
 
 # -------------------------------------------------------------------------------- the parts
@@ -274,10 +281,14 @@ def start_run(ds, model_config, train_config: TrainConfig, checkpoint: dict | No
         raise ValueError(f"train: scan-like target encodings (augment_faces) need a model with a global code "
                          f"(has_global_code); {type(model).__name__} has none")
     model.to(torch.device("cpu") if device is None else device).train()
+    if tc.compile:
+        model.compile_for_training()
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if opt_state:
         opt.load_state_dict(opt_state)
-    return Run(model, opt, start, checkpoint is not None and opt_state is None and start > 0, curves, metrics, before)
+    plateau = Plateau.from_dict(metrics.get("schedule")) if tc.schedule == "plateau" else None
+    return Run(model, opt, start, checkpoint is not None and opt_state is None and start > 0, curves, metrics, before,
+               plateau=plateau)
 
 
 def train_step(run: Run, bank: ContextBank, loss_module: nn.Module, train_config: TrainConfig, step: int,
@@ -294,7 +305,7 @@ def train_step(run: Run, bank: ContextBank, loss_module: nn.Module, train_config
     """
     tc = train_config
     rank, world = distributed.rank_and_world()
-    lr = tc.lr_at(step, budget_used if tc.time_budget > 0 else None)
+    lr = tc.lr_at(step, budget_used if tc.time_budget > 0 else None, run.plateau.scale if run.plateau else 1.0)
     for group in run.optimizer.param_groups:
         group["lr"] = lr
     augment = tc.augment_fraction if tc.augment_faces else 0.0
@@ -302,7 +313,9 @@ def train_step(run: Run, bank: ContextBank, loss_module: nn.Module, train_config
     ctxs, targets, centroids, normals, J_target = bank.batch(grp.source, pick,
                                                              with_jacobians=run.model.config.loss.lambda_j > 0)
     codes = None if enc is None else [c if e is None else e for c, e in zip(ctxs, enc)]
-    loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes)
+    lc = run.model.config.loss
+    weights = bank.motion_weights(grp, lc.motion_floor) if lc.vertex_weighting == "motion" else None
+    loss, parts = loss_module(grp.source, ctxs, targets, centroids, normals, J_target, codes, weights)
     used = (time.perf_counter() - run.loop_start) / tc.time_budget if tc.time_budget > 0 and rank == 0 else 0.0
     logged = distributed.all_mean(torch.stack([
         loss.detach().to(torch.float64), parts["mse"].to(torch.float64), parts["normal"].to(torch.float64),
@@ -343,8 +356,25 @@ def validate(run: Run, ds, indices, step: int, batch_size: int = 8, cache_dir=No
     if not run.curves["val_step"] or run.curves["val_step"][-1] != step:
         run.curves["val_step"].append(step)
         run.curves["val_rms_over_diag"].append(run.val_rms)
+        run.curves.setdefault("val_seconds", []).append(round(run.seconds(), 2))
     run.metrics["val"] = m
     return m
+
+
+def schedule_step(run: Run, step: int, train_config: TrainConfig) -> bool:
+    """The ``"plateau"`` schedule after the validation of ``step`` (rank 0 decides from
+    ``run.val_rms``, every process gets the decision): a new best keeps a copy of the weights
+    (``run.best_state``), a plateau drops the learning rate or ends the run. Returns whether to
+    stop; ``False`` with the cosine schedule."""
+    if run.plateau is None:
+        return False
+    if distributed.rank_and_world()[0] == 0:
+        if run.plateau.update(run.val_rms, step, train_config) == "best":
+            run.best_state = {k: v.detach().clone() for k, v in run.model.state_dict().items()}
+        run.metrics["schedule"] = run.plateau.to_dict()
+    state = distributed.from_rank0(torch.tensor([run.plateau.scale, float(run.plateau.stopped)], dtype=torch.float64))
+    run.plateau.scale, run.plateau.stopped = float(state[0]), bool(state[1])
+    return run.plateau.stopped
 
 
 def save_run(run: Run, out, train_config: TrainConfig, data_info: dict, step: int) -> Path:
@@ -417,9 +447,15 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
     identity = {int(i): identity_of_source(ds).get(int(s), int(s)) for i, s in enumerate(ds.source_of)}
     val_pick = spread(val_idx, identity, tc.max_val_shapes)
 
+    if tc.schedule == "plateau" and not len(val_pick):
+        raise ValueError("train: the plateau schedule needs validation shapes (the dataset's 'val' split is empty)")
     if ck is None and rank == 0 and len(val_pick):  # the untrained model: the bar shows a number from the first step
         validate(run, ds, val_pick, 0, tc.batch_size, cache_dir)
+    if ck is None:
+        schedule_step(run, 0, tc)
     end = tc.steps if stop_after is None else min(tc.steps, int(stop_after))
+    if run.plateau is not None and run.plateau.stopped:  # a finished plateau run: nothing left to do
+        end = run.start
     steps = range(run.start, end)
     # with a time budget the number of steps is not known: an iterator makes tqdm show count and rate
     bar = tqdm(iter(steps) if tc.time_budget > 0 else steps, desc="train", disable=not (progress and rank == 0),
@@ -433,12 +469,16 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
         log = train_step(run, bank, loss_module, tc, step, budget_used)
         budget_used = log.budget_used
         log_step(run, step, log, bar if rank == 0 else None)
-        if (step + 1) % tc.val_every == 0 and step + 1 < end and rank == 0:
-            if len(val_pick):
+        if (step + 1) % tc.val_every == 0 and step + 1 < end:
+            if rank == 0 and len(val_pick):
                 validate(run, ds, val_pick, step + 1, tc.batch_size, cache_dir)
-            if out is not None:
+            stop = schedule_step(run, step + 1, tc)
+            if rank == 0 and out is not None:
                 run.metrics["train_seconds"] = run.seconds()
                 save_run(run, out, tc, data_info, step + 1)
+            if stop:
+                end = step + 1
+                break
     bar.close()
     m = run.metrics
     m["steps"] = end
@@ -446,6 +486,9 @@ def train(data, out=None, model_config=None, train_config: TrainConfig | None = 
     if world > 1:  # DDP keeps replicas equal; check it (cheap) and record the largest difference
         m["replica_max_abs_diff"] = distributed.replica_max_abs_diff(run.model)
     m["train_seconds"] = run.seconds()
+    if rank == 0 and run.best_state is not None:  # a plateau run keeps the weights of its best validation
+        run.model.load_state_dict(run.best_state)
+        m["best_step"] = run.plateau.best_step
     if rank == 0:
         _final_scores(run, ds, fine, coarse, (test_idx, unseen_idx, val_pick), tc.batch_size, cache_dir)
     saved = None
@@ -521,6 +564,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=None, help="targets per step and process (default 4)")
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 2e-3)")
     p.add_argument("--val-every", type=int, default=None, help="validation/checkpoint period in steps")
+    p.add_argument("--schedule", choices=("cosine", "plateau"), default=None,
+                   help="learning-rate schedule: cosine over --steps (default), or plateau: drop the rate when "
+                        "validation stops improving, stop after --max-decays drops (--steps stays a cap)")
+    p.add_argument("--patience", type=int, default=None, help="plateau: validations without improvement (default 3)")
+    p.add_argument("--max-decays", type=int, default=None, help="plateau: learning-rate drops before stopping (default 3)")
+    p.add_argument("--compile", action="store_const", const=True, default=None,
+                   help="run the generator of training steps through torch.compile (needs a C++ compiler)")
     p.add_argument("--resume", default=None, help="continue from this checkpoint (same data and model)")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads for this process (0: torch's default)")
     p.add_argument("--cache-dir", default=None, help="operator cache folder (default: pandas_nb's cache)")
@@ -581,8 +631,8 @@ def cli_main(argv: list[str]) -> int:
     default_steps = 10**9 if args.time_budget > 0 else (20 if fast else TrainConfig.steps)
     tdict["steps"] = args.steps if args.steps is not None else default_steps
     tdict["time_budget"] = args.time_budget
-    for name in ("batch_size", "lr", "val_every", "remeshed_sources", "remeshed_poses", "augment_faces",
-                 "augment_poses", "augment_fraction", "augment_noise", "augment_holes"):
+    for name in ("batch_size", "lr", "val_every", "schedule", "patience", "max_decays", "compile", "remeshed_sources",
+                 "remeshed_poses", "augment_faces", "augment_poses", "augment_fraction", "augment_noise", "augment_holes"):
         if getattr(args, name) is not None:
             tdict[name] = getattr(args, name)
     try:

@@ -410,8 +410,8 @@ def test_block_parts_are_what_forward_uses(sphere1):
     x = torch.randn(len(V), 6, dtype=torch.float64)
     d, gx, gy, g = block.parts(x, dt)
     torch.testing.assert_close(d, block.diffusion(x, dt.mass, dt.evals, dt.evecs))
-    torch.testing.assert_close(gx, torch.sparse.mm(dt.grad_x, d))
-    torch.testing.assert_close(gy, torch.sparse.mm(dt.grad_y, d))
+    torch.testing.assert_close(gx, torch.as_tensor(ops.grad_x.toarray()) @ d)
+    torch.testing.assert_close(gy, torch.as_tensor(ops.grad_y.toarray()) @ d)
     torch.testing.assert_close(g, block.gradient_features(gx, gy))
     torch.testing.assert_close(block(x, dt), x + block.mlp(torch.cat([x, d, g], dim=-1)))
 
@@ -428,3 +428,39 @@ def test_context_cache_evicts_the_least_recently_used():
     assert len(cache) == 2 and cache.get("b") is None and cache.get("a") is a and cache.get("c") is c
     cache.clear()
     assert len(cache) == 0 and cache.get("a") is None
+
+
+def test_sparse_operator_products_and_gradients_are_the_dense_ones():
+    """op @ x and its gradient A^T g equal the dense products; a block diagonal of operators acts
+    on stacked inputs like scipy's block_diag."""
+    import scipy.sparse as sp
+
+    from pandas_nb.nn.diffusion_net import SparseOperator
+
+    rng = np.random.default_rng(0)
+    A = sp.random(30, 20, density=0.2, random_state=1, format="csr")
+    B = sp.random(30, 20, density=0.1, random_state=2, format="csr")
+    op = SparseOperator.from_scipy(A, torch.float64)
+    x = torch.tensor(rng.standard_normal((20, 4)), requires_grad=True)
+    y = op @ x
+    torch.testing.assert_close(y, torch.as_tensor(A.toarray()) @ x.detach())
+    w = torch.tensor(rng.standard_normal((30, 4)))
+    (y * w).sum().backward()
+    torch.testing.assert_close(x.grad, torch.as_tensor(A.toarray().T) @ w)
+    both = SparseOperator.block_diagonal([op, SparseOperator.from_scipy(B, torch.float64)])
+    assert tuple(both.shape) == (60, 40)
+    np.testing.assert_allclose(both.to_dense().numpy(), sp.block_diag([A, B]).toarray())
+    with pytest.raises(ValueError, match=r"\(20, C\) input"):
+        op @ torch.zeros(21, 4, dtype=torch.float64)
+
+
+def test_gradient_features_are_the_complex_product():
+    """The fused product equals tanh(Re(conj(w) (A w))) written with the four real products."""
+    from pandas_nb.nn.diffusion_net import SpatialGradientFeatures
+
+    torch.manual_seed(3)
+    f = SpatialGradientFeatures(5).double()
+    gx, gy = torch.randn(7, 5, dtype=torch.float64), torch.randn(7, 5, dtype=torch.float64)
+    b_re = gx @ f.A_re.weight.T - gy @ f.A_im.weight.T
+    b_im = gy @ f.A_re.weight.T + gx @ f.A_im.weight.T
+    torch.testing.assert_close(f(gx, gy), torch.tanh(gx * b_re + gy * b_im))

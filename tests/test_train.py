@@ -207,12 +207,13 @@ class _Recorder:
         self.calls = []
         forward = train_mod._ReconstructionLoss.forward
 
-        def record(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None, ctx_codes=None):
+        def record(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target=None, ctx_codes=None,
+                   vertex_weights=None):
             self.calls.append({"source": self.rows.get(ctx_S.V.tobytes(), ctx_S.n_faces),
                                "targets": [self.rows.get(c.V.tobytes(), -1) for c in ctx_Ts],
                                "source_faces": ctx_S.n_faces, "ctx_S": ctx_S, "ctx_Ts": list(ctx_Ts),
                                "codes": None if ctx_codes is None else list(ctx_codes), "targets_V": targets})
-            return forward(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target, ctx_codes)
+            return forward(module, ctx_S, ctx_Ts, targets, centroids, normals, J_target, ctx_codes, vertex_weights)
 
         monkeypatch.setattr(train_mod._ReconstructionLoss, "forward", record)
 
@@ -433,3 +434,66 @@ def test_the_parts_of_a_run_one_by_one(family):
     # the same three steps inside train give the same weights
     ref = train(family, None, TINY, tc, progress=False, cache_dir=False).model
     assert _equal_weights(run.model, ref)
+
+
+def test_plateau_schedule_drops_the_rate_stops_and_keeps_the_best_weights(family, tmp_path):
+    """A plateau run stops well before its cap, its learning rate fell by lr_decay at each drop,
+    the weights it keeps are those of its best validation, and resuming a finished run does nothing."""
+    from pandas_nb.evaluate import evaluate_reconstruction
+
+    out = tmp_path / "p.pt"
+    tc = _tc(steps=2000, lr=2e-2, val_every=4, schedule="plateau", patience=2, max_decays=1, lr_decay=0.25,
+             min_improvement=0.0)
+    res = train(family, out, TINY, tc, progress=False, cache_dir=False)
+    m, c = res.metrics, res.curves
+    sched = m["schedule"]
+    assert sched["stopped"] and sched["decays"] == 1 and m["steps"] < 2000
+    assert m["steps"] == c["val_step"][-2] or m["steps"] == c["val_step"][-1]
+    assert sorted(set(np.round(np.array(c["lr"][tc.warmup:]) / tc.lr, 12))) == [0.25, 1.0]
+    best = int(np.argmin(c["val_rms_over_diag"][:-1]))  # the last point is the final validation of the best weights
+    assert m["best_step"] == c["val_step"][best] == sched["best_step"]
+    again = evaluate_reconstruction(res.model, family, [int(i) for i in family.split("val")][:tc.max_val_shapes], 4)
+    assert again["rms_over_diag_mean"] == pytest.approx(c["val_rms_over_diag"][best], rel=1e-6)
+    assert len(c["val_seconds"]) == len(c["val_step"]) and c["val_seconds"] == sorted(c["val_seconds"])
+    resumed = train(family, None, TINY, tc, resume=out, progress=False, cache_dir=False)
+    assert resumed.metrics["steps"] == m["steps"] and len(resumed.curves["step"]) == len(c["step"])
+    with pytest.raises(ValueError, match="plateau schedule needs validation"):
+        train(family.__class__.from_arrays(family.V, family.F, {"train": list(range(len(family.V))), "val": [], "test": []}),
+              None, TINY, tc, progress=False, cache_dir=False)
+
+
+def test_motion_weights_balance_small_and_large_motions():
+    """Weighted by the inverse of each vertex's motion, a uniform relative error weighs the same on
+    a region that moves a little and on one that moves a lot; the plain vertex term does not."""
+    from pandas_nb.losses import motion_weights, vertex_mse
+
+    S = torch.zeros(4, 3, dtype=torch.float64)
+    T = torch.tensor([[[1.0, 0, 0], [-1.0, 0, 0], [0, 0.01, 0], [0, -0.01, 0]]], dtype=torch.float64)
+    w = motion_weights(S, T, floor=1e-3)
+    err = 0.1 * T  # 10% of each vertex's own motion
+    big = torch.tensor([1.0, 1.0, 0.0, 0.0], dtype=torch.float64)
+    per_vertex_w = w * (err[0] ** 2).sum(-1)
+    assert float(per_vertex_w[:2].sum()) == pytest.approx(float(per_vertex_w[2:].sum()) * 100, rel=1e-9)
+    assert float(w[2]) == pytest.approx(100 * float(w[0]), rel=1e-9) and float(w.mean()) == pytest.approx(1.0)
+    assert float(vertex_mse(S[None] + err, S[None], weights=torch.ones(4, dtype=torch.float64))) == pytest.approx(
+        float(vertex_mse(S[None] + err, S[None])))
+    assert float(vertex_mse(S[None] + err * big[:, None], S[None], weights=w)) < float(vertex_mse(S[None] + err * big[:, None], S[None]))
+    with pytest.raises(ValueError, match="weights must be"):
+        vertex_mse(S[None], S[None], weights=torch.ones(3))
+
+
+def test_motion_weighting_trains(family):
+    cfg = PaNDaSConfig.preset("tiny", vertex_weighting="motion")
+    res = train(family, None, cfg, _tc(steps=30, lr=2e-2, val_every=15), progress=False, cache_dir=False)
+    assert res.curves["val_rms_over_diag"][-1] < res.curves["val_rms_over_diag"][0]
+    with pytest.raises(ValueError, match="vertex_weighting"):
+        PaNDaSConfig.preset("tiny", vertex_weighting="jaw")
+
+
+@pytest.mark.slow
+def test_compiled_generator_gives_the_eager_steps(family):
+    """TrainConfig.compile runs the generator through torch.compile during training: the same
+    losses as eager steps up to float round-off."""
+    a = train(family, None, TINY, _tc(steps=6), progress=False, cache_dir=False)
+    b = train(family, None, TINY, _tc(steps=6, compile=True), progress=False, cache_dir=False)
+    np.testing.assert_allclose(b.curves["loss"], a.curves["loss"], rtol=1e-4)

@@ -46,3 +46,19 @@ def test_torchrun_two_cpu_processes_several_sources(tmp_path):
 
     init = PaNDaS(ck["model_config"])
     assert float((init.h.out.weight - ddp.h.out.weight).detach().abs().max()) > 0
+
+
+def test_torchrun_plateau_schedule_decides_on_rank_zero_for_both(tmp_path):
+    """Under DDP the plateau decisions (drops, stop) are rank 0's and reach the other process: both
+    stop at the same step and end with the same weights."""
+    bent_identities(n_per=8, identities=2, held_out=0, out=tmp_path / "data")
+    out = tmp_path / "plateau.pt"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "pandas_nb.train", "--data", str(tmp_path / "data"), "--out", str(out), "--steps", "400",
+           "--preset", "tiny", "--batch-size", "2", "--lr", "0.02", "--val-every", "3", "--schedule", "plateau",
+           "--patience", "1", "--max-decays", "1", "--threads", "1", "--quiet", "--cache-dir", str(tmp_path / "cache")]
+    run = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=220)
+    assert run.returncode == 0, run.stderr[-3000:]
+    m = read_checkpoint(out)["metrics"]
+    assert m["schedule"]["stopped"] and m["steps"] < 400 and m["world_size"] == 2
+    assert m["replica_max_abs_diff"] == 0.0

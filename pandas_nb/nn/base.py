@@ -89,6 +89,15 @@ class JacobianModel(nn.Module, metaclass=abc.ABCMeta):
         """Forget the in-memory contexts."""
         self._contexts.clear()
 
+    def compile_for_training(self) -> None:
+        """Run the Jacobian generator through ``torch.compile`` while gradients are on (training
+        steps; inference stays eager): :attr:`pandas_nb.config.TrainConfig.compile`."""
+        from .generator import JacobianGenerator
+
+        for module in self.modules():
+            if isinstance(module, JacobianGenerator):
+                module.compile_for_training()
+
     def _context_key(self, kind: str, V: np.ndarray, F: np.ndarray, **params) -> str:
         """Content key of a context: the arrays, the model's dtype, device and length unit, ``params``."""
         return content_key(kind, V, F, dtype=str(self.dtype), device=str(self.device),

@@ -11,19 +11,23 @@ A DiffusionNet block maps per-vertex features ``x (n, C)`` to ``x + MLP([x, d, g
   choice of tangent frame up to the learned rotation.
 
 Everything the network needs from a mesh is a :class:`DiffusionTensors`: ``mass (n,)``,
-``evals (k,)``, ``evecs (n, k)``, ``grad_x``/``grad_y`` (sparse ``(n, n)``) and ``faces (m, 3)``,
+``evals (k,)``, ``evecs (n, k)``, ``grad_x``/``grad_y`` (:class:`SparseOperator` ``(n, n)``) and ``faces (m, 3)``,
 as torch tensors (see :func:`diffusion_tensors` to build it from
 :func:`pandas_nb.operators.diffusion_operators`). Spectral diffusion only depends on the span of
 each eigenspace (equal eigenvalues get equal coefficients), so the network is invariant to the
 sign and to rotations of eigenvectors inside repeated eigenvalues.
 
-Denormal guard: ``exp(-lambda t)`` underflows to float32 denormals for large ``lambda t``, which
-makes CPU matmuls about 100x slower; coefficients below :data:`DENORMAL_FLOOR` are set to zero
-(locally, no global flush-to-zero switch).
+Denormal guard: ``exp(-lambda t)`` underflows to float32 denormals for large ``lambda t``, and
+arithmetic on denormals is slow on CPUs; coefficients below :data:`DENORMAL_FLOOR` are set to zero
+(locally, no global flush-to-zero switch). The often quoted "100x slower" is for matmuls full of
+denormals; here only a few percent of the coefficients underflow, and the guard makes the hand's
+encoder about 1.25x faster forward and backward (``python benchmarks/bench_train_step.py
+--denormals``; ``docs/measured.md``).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -34,6 +38,7 @@ __all__ = [
     "DENORMAL_FLOOR",
     "DiffusionTensors",
     "diffusion_tensors",
+    "SparseOperator",
     "sparse_to_torch",
     "stack_diffusion_tensors",
     "LearnedTimeDiffusion",
@@ -50,7 +55,7 @@ class DiffusionTensors(NamedTuple):
     """Torch view of one mesh's DiffusionNet operators (all on one device, one float dtype).
 
     mass: (n,) lumped vertex areas. evals: (k,) ascending. evecs: (n, k) M-orthonormal.
-    grad_x, grad_y: sparse COO (n, n), tangent-gradient components in the vertex frames.
+    grad_x, grad_y: :class:`SparseOperator` (n, n), tangent-gradient components in the vertex frames.
     faces: (m, 3) int64.
 
     A *batch* of B meshes with one connectivity (:func:`stack_diffusion_tensors`) has mass (B, n),
@@ -65,12 +70,98 @@ class DiffusionTensors(NamedTuple):
     faces: torch.Tensor
 
 
-def sparse_to_torch(A, dtype=torch.float32, device=None) -> torch.Tensor:
-    """A scipy sparse matrix as a coalesced torch sparse COO tensor of the same shape."""
-    A = A.tocoo()
-    idx = torch.from_numpy(np.vstack([A.row, A.col]).astype(np.int64))
-    val = torch.from_numpy(np.asarray(A.data, dtype=np.float64)).to(dtype)
-    return torch.sparse_coo_tensor(idx, val, A.shape, device=device, check_invariants=False).coalesce()
+def _csr_tensor(crow, col, values, shape, device) -> torch.Tensor:
+    """A torch CSR tensor. torch warns once per process that CSR support is "in beta"; the products
+    used here (CSR times dense, forward only) are covered by this package's tests, so that one
+    warning is not shown (it would also print on every notebook's stderr)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta", category=UserWarning)
+        return torch.sparse_csr_tensor(crow, col, values, shape, device=device, check_invariants=False)
+
+
+class _SparseProduct(torch.autograd.Function):
+    """``A @ x`` for a fixed sparse ``A``: the backward is ``A^T @ g`` with the stored transpose."""
+
+    @staticmethod
+    def forward(ctx, x, op):
+        ctx.op = op
+        return op.matrix @ x
+
+    @staticmethod
+    def backward(ctx, g):
+        return ctx.op.transposed @ g, None
+
+
+class SparseOperator:
+    """A fixed sparse ``(r, c)`` matrix applied to dense ``(c, C)`` features with autograd: ``op @ x``.
+
+    Stored twice in CSR, as ``matrix`` and its ``transposed``, so that the forward product and the
+    backward one (``A^T g``) are both row-major sparse products: on CPU about 3x faster forward,
+    and 5x faster forward and backward together, than a COO tensor with ``torch.sparse.mm``
+    (``benchmarks/bench_train_step.py``). ``shape``, ``dtype``, ``device`` and :meth:`to_dense`
+    describe it like a tensor; the matrix itself has no gradient.
+    """
+
+    def __init__(self, matrix: torch.Tensor, transposed: torch.Tensor):
+        if matrix.layout != torch.sparse_csr or transposed.layout != torch.sparse_csr:
+            raise ValueError("SparseOperator: both matrices must be sparse CSR tensors")
+        if tuple(transposed.shape) != tuple(matrix.shape)[::-1]:
+            raise ValueError(f"SparseOperator: the transpose must be {tuple(matrix.shape)[::-1]}, "
+                             f"got {tuple(transposed.shape)}")
+        self.matrix, self.transposed = matrix, transposed
+
+    @classmethod
+    def from_scipy(cls, A, dtype=torch.float32, device=None) -> "SparseOperator":
+        """The operator of a scipy sparse matrix (values cast to ``dtype``)."""
+        def csr(M):
+            M = M.tocsr()
+            M.sort_indices()
+            return _csr_tensor(torch.from_numpy(M.indptr.astype(np.int64)), torch.from_numpy(M.indices.astype(np.int64)),
+                               torch.from_numpy(np.asarray(M.data, dtype=np.float64)).to(dtype), M.shape, device)
+        return cls(csr(A), csr(A.T))
+
+    @staticmethod
+    def block_diagonal(ops: list["SparseOperator"]) -> "SparseOperator":
+        """One operator acting on B stacked inputs: ``diag(A_1, ..., A_B)`` of equal-shape blocks."""
+        def stack(mats):
+            r, c = mats[0].shape
+            crow = [mats[0].crow_indices()]
+            cols, vals, nnz = [], [], 0
+            for i, M in enumerate(mats):
+                if i:
+                    crow.append(M.crow_indices()[1:] + nnz)
+                cols.append(M.col_indices() + i * c)
+                vals.append(M.values())
+                nnz += int(M.values().numel())
+            return _csr_tensor(torch.cat(crow), torch.cat(cols), torch.cat(vals), (len(mats) * r, len(mats) * c),
+                               mats[0].device)
+        return SparseOperator(stack([o.matrix for o in ops]), stack([o.transposed for o in ops]))
+
+    @property
+    def shape(self) -> torch.Size:
+        return self.matrix.shape
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.matrix.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.matrix.device
+
+    def to_dense(self) -> torch.Tensor:
+        """The dense ``(r, c)`` matrix."""
+        return self.matrix.to_dense()
+
+    def __matmul__(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() != 2 or x.shape[0] != self.shape[1]:
+            raise ValueError(f"SparseOperator: expected a ({self.shape[1]}, C) input, got {tuple(x.shape)}")
+        return _SparseProduct.apply(x, self)
+
+
+def sparse_to_torch(A, dtype=torch.float32, device=None) -> SparseOperator:
+    """A scipy sparse matrix as a :class:`SparseOperator` of the same shape (``op @ x`` with autograd)."""
+    return SparseOperator.from_scipy(A, dtype, device)
 
 
 def stack_diffusion_tensors(items: list[DiffusionTensors]) -> DiffusionTensors:
@@ -84,19 +175,12 @@ def stack_diffusion_tensors(items: list[DiffusionTensors]) -> DiffusionTensors:
                 it.faces is first.faces or torch.equal(it.faces, first.faces)):
             raise ValueError("stack_diffusion_tensors: meshes must share vertex count, eigenpair count and faces")
 
-    def block(mats):
-        idx = torch.cat([A.indices() + i * n for i, A in enumerate(mats)], dim=1)
-        val = torch.cat([A.values() for A in mats])
-        B = len(mats)
-        # blocks of coalesced matrices, in order, are coalesced: no re-sort needed
-        return torch.sparse_coo_tensor(idx, val, (B * n, B * n), check_invariants=False, is_coalesced=True)
-
     return DiffusionTensors(
         mass=torch.stack([it.mass for it in items]),
         evals=torch.stack([it.evals for it in items]),
         evecs=torch.stack([it.evecs for it in items]),
-        grad_x=block([it.grad_x for it in items]),
-        grad_y=block([it.grad_y for it in items]),
+        grad_x=SparseOperator.block_diagonal([it.grad_x for it in items]),
+        grad_y=SparseOperator.block_diagonal([it.grad_y for it in items]),
         faces=first.faces,
     )
 
@@ -175,9 +259,11 @@ class SpatialGradientFeatures(nn.Module):
         self.A_im = nn.Linear(channels, channels, bias=False)
 
     def forward(self, gx, gy):
-        b_re = self.A_re(gx) - self.A_im(gy)
-        b_im = self.A_re(gy) + self.A_im(gx)
-        return torch.tanh(gx * b_re + gy * b_im)
+        # [b_re, b_im] = gx [A_re^T, A_im^T] + gy [-A_im^T, A_re^T]: two products instead of four
+        Wr, Wi = self.A_re.weight, self.A_im.weight
+        C = Wr.shape[0]
+        b = gx @ torch.cat([Wr, Wi]).T + gy @ torch.cat([-Wi, Wr]).T
+        return torch.tanh(gx * b[..., :C] + gy * b[..., C:])
 
 
 class DiffusionNetBlock(nn.Module):
@@ -210,8 +296,8 @@ class DiffusionNetBlock(nn.Module):
         """
         d = self.diffusion(x, ops.mass, ops.evals, ops.evecs)
         flat = d.reshape(-1, d.shape[-1])  # a batch is stacked along the vertex axis (block-diagonal grads)
-        gx = torch.sparse.mm(ops.grad_x, flat).reshape(d.shape)
-        gy = torch.sparse.mm(ops.grad_y, flat).reshape(d.shape)
+        gx = (ops.grad_x @ flat).reshape(d.shape)
+        gy = (ops.grad_y @ flat).reshape(d.shape)
         return d, gx, gy, self.gradient_features(gx, gy)
 
     def forward(self, x, ops: DiffusionTensors):

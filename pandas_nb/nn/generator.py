@@ -65,6 +65,13 @@ class JacobianGenerator(nn.Module):
         self.hidden = nn.Sequential(*layers)
         self.out = nn.Linear(width, 9, bias=False)
         nn.init.zeros_(self.out.weight)
+        self._compiled = None
+
+    def compile_for_training(self) -> None:
+        """Evaluate :meth:`raw_shared` (the training steps' hot path) through ``torch.compile``
+        whenever gradients are on; with gradients off (inference, validation) it stays eager.
+        The values are those of the eager code up to float round-off."""
+        self._compiled = torch.compile(self._raw_shared, dynamic=False)
 
     def raw(self, u: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """``h(u, z)``: (..., m, 9) for ``u (m, l)`` and ``z (..., m, r)`` (no identity, no subtraction)."""
@@ -79,6 +86,11 @@ class JacobianGenerator(nn.Module):
         first layer ``W [u; z] + b`` is split into ``W_u u`` (computed once for all codes) plus
         ``W_z z + b`` (once per code).
         """
+        if self._compiled is not None and torch.is_grad_enabled():
+            return self._compiled(u, z)
+        return self._raw_shared(u, z)
+
+    def _raw_shared(self, u: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         first = self.hidden[0]
         l = self.local_dim
         a = F.linear(u, first.weight[:, :l])  # (m, w)
