@@ -122,7 +122,7 @@ def build(variant: str, ds, seed: int = 0):
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
     train_idx = [int(i) for i in ds.split("train")]
     bank = ContextBank(model, ds, train_idx, False, None, tc)
-    if tc.compile:
+    if getattr(tc, "compile", False):  # an older revision (--against) has no such setting
         model.compile_for_training()
     return model, opt, bank
 

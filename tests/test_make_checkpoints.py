@@ -36,6 +36,11 @@ def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
     # the shipped form: no optimiser state, the dataset command instead of a machine path
     ck = read_checkpoint(tmp_path / "ck" / "hand.pt")
     assert ck["optimizer"] == {} and ck["data"]["path"] == command
+    # its learning curve beside it, and the window means of the training curves in the file
+    curve = json.loads((tmp_path / "ck" / "hand.json").read_text())
+    assert (tmp_path / "ck" / "hand.png").stat().st_size > 1000
+    assert curve["window"] == mc.CURVE_WINDOW and curve["step"] == [2] and len(curve["val_step"]) == 2
+    assert ck["curves"]["step"] == [2] and len(curve["train_rms_over_diag"]) == 1
     # the ablation: the same data and training, the aggregator changed
     ab = read_checkpoint(tmp_path / "ck" / "hand_meanpool.pt")
     assert ab["model_config"].aggregator == "mean" and ab["model_config"].lambda_j == 1.0

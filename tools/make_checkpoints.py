@@ -64,10 +64,14 @@ from pandas_nb.evaluate import COMPANION_DIR, METRICS_TABLE, EvalSettings, evalu
 from pandas_nb.train import train
 
 __all__ = ["RECIPES", "recipe", "model_config", "dataset_command", "destination", "table_path", "make_checkpoint",
-           "main"]
+           "learning_curve", "write_learning_curve", "CURVES_DIR", "main"]
 
 #: the repository root (``python -m tools.make_checkpoints`` runs from there)
 ROOT = Path(__file__).resolve().parents[1]
+#: where each checkpoint's learning curve goes (``<name>.json`` and ``<name>.png``)
+CURVES_DIR = ROOT / "docs" / "learning_curves"
+#: steps averaged into one point of the training curves that a shipped checkpoint and docs keep
+CURVE_WINDOW = 10
 
 #: the recipe of every checkpoint name (see the module docstring); "nproc": training processes
 #: (torchrun, one thread each, gloo). Steps are fixed (not a time budget), so that a rebuild does not
@@ -213,10 +217,13 @@ def table_path(out_dir=None) -> Path:
 
 
 def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progress: bool = True,
-                    cache_dir=None) -> dict:
+                    cache_dir=None, curves_dir=None) -> dict:
     """Generate the dataset of recipe ``name`` in ``work_dir``, train, write the checkpoint
-    (:func:`destination`; shipped form: no optimiser state, the dataset command as data path);
-    return its table entry."""
+    (:func:`destination`; shipped form: no optimiser state, the dataset command as data path,
+    window means of the training curves) and its learning curve (:func:`write_learning_curve`,
+    into ``curves_dir``: default ``docs/learning_curves/``, or ``out_dir`` when given); return its
+    table entry."""
+    curves_dir = curves_dir if curves_dir is not None else (None if out_dir is None else Path(out_dir))
     rec = recipe(name) if rec is None else rec
     work_dir = Path(work_dir)
     data = _data_folder(rec, work_dir)
@@ -234,6 +241,7 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
         _train(rec, data, out_path, progress, cache_dir)
     train_wall = time.perf_counter() - t_train
     shown = "python " + " ".join(cmd) + " --out DIR"
+    write_learning_curve(name, read_checkpoint(out_path)["curves"], curves_dir)
     _ship(out_path, shown)
     metrics = read_checkpoint(out_path)["metrics"]
     steps = metrics.get("steps", tc.steps)
@@ -249,6 +257,7 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
         "test_identities_over_test": metrics.get("test_identities_over_test"),
         "file_bytes": out_path.stat().st_size,
         "test_identity_baseline_rms_over_diag": _identity_error(ds),
+        "schedule": metrics.get("schedule"), "best_step": metrics.get("best_step"),
     }
     if "full_resolution" in metrics:  # trained coarse: the validation was on the coarse mesh
         entry["val_coarse"] = entry.pop("val")
@@ -288,9 +297,82 @@ def _train(rec: dict, data, out_path, progress: bool, cache_dir) -> None:
     train(ds, out_path, cfg, TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
 
 
+def learning_curve(curves: dict, window: int = CURVE_WINDOW) -> dict:
+    """The learning curve of a run's ``curves`` (:func:`pandas_nb.train.train`): the per-step
+    training curves averaged over windows of ``window`` steps (``step``: each window's last step;
+    ``loss``, ``mse``, ``normal``, ``jacobian``, ``lr``), the training error as RMS over the
+    diagonal (``train_rms_over_diag = sqrt(3 mse)``: the vertex term is a mean over coordinates in
+    units of the diagonal), and the validation points as they are (``val_step``,
+    ``val_rms_over_diag``, ``val_seconds``: training seconds at each validation).
+
+    >>> c = learning_curve({"step": [0, 1, 2, 3], "loss": [4.0, 2.0, 1.0, 1.0], "mse": [3.0, 3.0, 0.03, 0.03],
+    ...                     "lr": [1.0] * 4, "val_step": [4], "val_rms_over_diag": [0.2], "val_seconds": [9.5]}, 2)
+    >>> c["step"], c["loss"], [round(x, 3) for x in c["train_rms_over_diag"]], c["val_seconds"]
+    ([1, 3], [3.0, 1.0], [3.0, 0.3], [9.5])
+    """
+    steps = list(curves.get("step", []))
+    out = {"window": int(window), "step": []}
+    names = [k for k in ("loss", "mse", "normal", "jacobian", "lr") if len(curves.get(k, [])) == len(steps)]
+    for k in names:
+        out[k] = []
+    for a in range(0, len(steps), window):
+        out["step"].append(int(steps[min(a + window, len(steps)) - 1]))
+        for k in names:
+            part = curves[k][a:a + window]
+            out[k].append(float(sum(part) / len(part)))
+    if "mse" in out:
+        out["train_rms_over_diag"] = [float((3.0 * max(m, 0.0)) ** 0.5) for m in out["mse"]]
+    for k in ("val_step", "val_rms_over_diag", "val_seconds"):
+        if k in curves:
+            out[k] = list(curves[k])
+    return out
+
+
+def write_learning_curve(name: str, curves: dict, folder=None) -> tuple[Path, Path]:
+    """Write ``<name>.json`` (:func:`learning_curve`) and ``<name>.png`` (training and validation
+    RMS/diag against steps and against training minutes) into ``folder`` (default
+    :data:`CURVES_DIR`); returns both paths."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    folder = CURVES_DIR if folder is None else Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    c = learning_curve(curves)
+    js = folder / f"{name}.json"
+    js.write_text(json.dumps(c) + "\n")
+    fig = Figure(figsize=(9.0, 3.4), dpi=100, facecolor="white")
+    by_step, by_time = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    val = 100 * np.asarray(c.get("val_rms_over_diag", []), dtype=float)
+    if "train_rms_over_diag" in c:
+        by_step.plot(c["step"], 100 * np.asarray(c["train_rms_over_diag"]), lw=0.8, color="tab:blue",
+                     label=f"training batches (mean of {c['window']} steps)")
+    if len(val):
+        by_step.plot(c["val_step"], val, "o-", ms=3, color="tab:orange", label="validation")
+        if c.get("val_seconds") and len(c["val_seconds"]) == len(val):
+            minutes = np.asarray(c["val_seconds"]) / 60.0
+            by_time.plot(minutes, val, "o-", ms=3, color="tab:orange", label="validation")
+            if "train_rms_over_diag" in c and len(c["val_step"]) > 1:
+                t_of_step = np.interp(c["step"], c["val_step"], minutes)
+                by_time.plot(t_of_step, 100 * np.asarray(c["train_rms_over_diag"]), lw=0.8, color="tab:blue",
+                             label="training batches")
+    by_step.set_xlabel("step")
+    by_time.set_xlabel("training time (minutes)")
+    for ax in (by_step, by_time):
+        ax.set_ylabel("RMS / diagonal (%)")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{name}: learning curve", fontsize=10)
+    fig.tight_layout()
+    png = folder / f"{name}.png"
+    fig.savefig(png)
+    return js, png
+
+
 def _ship(path: Path, data_path: str) -> None:
     """Rewrite a checkpoint in its shipped form: no optimiser state (``{}``: resuming starts a fresh
-    AdamW) and ``data_path`` instead of the folder it was trained from."""
+    AdamW), ``data_path`` instead of the folder it was trained from, and the training curves as
+    :func:`learning_curve` keeps them (window means; the validation points as they are)."""
     import torch
 
     raw = torch.load(path, map_location="cpu", weights_only=True)
@@ -298,6 +380,7 @@ def _ship(path: Path, data_path: str) -> None:
     data = json.loads(raw["data"])
     data["path"] = data_path
     raw["data"] = json.dumps(data)
+    raw["curves"] = json.dumps(learning_curve(json.loads(raw["curves"])))
     tmp = path.with_name(f".{path.name}.ship{os.getpid()}")
     torch.save(raw, tmp)
     os.replace(tmp, path)
