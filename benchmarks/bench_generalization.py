@@ -10,8 +10,8 @@ registered ground truth, after removing the difference of the vertex means (tran
 what these rows measure), averaged over the poses of the row. Rows:
 
 * ``identities``: test poses of the training identities against poses of identities the model
-  never saw, each decoded on its own rest pose: the split ``test_identities`` when the dataset
-  has one, otherwise three identities drawn with ``data_synth.sample_identity`` (seed 0) and posed
+  never saw, each decoded on its own rest pose: the poses of the split ``test_identities`` (not
+  their rest poses, which decode onto themselves exactly) when the dataset has one, otherwise three identities drawn with ``data_synth.sample_identity`` (seed 0) and posed
   with the first test poses' parameters (``data_synth.with_identity``, same connectivity);
 * ``remesh``: the same test poses with a source meshed at about 1000 and 3000 faces (the
   dataset's ``remeshed`` variants when it has them, otherwise ``data_synth.make_template(faces=)``),
@@ -88,7 +88,10 @@ def identities(run, ds, n_poses):
     train_err = [run.errors((ds.V[ds.source_of[i]], ds.F), [(ds.V[i], ds.F)], ds.V[[i]])[0] for i in test]
     run.record("reconstruction", "pandas", "rms_over_diag", np.mean(train_err), split="test", n=len(test))
     if "test_identities" in ds.meta["splits"]:
-        idx = ds.split("test_identities")[:n_poses]
+        # the held-out identities' poses, not their rest poses: a rest pose decodes onto itself
+        # with no error, and would only pull the mean down
+        rest = {int(s) for s in ds.sources}
+        idx = [int(i) for i in ds.split("test_identities") if int(i) not in rest][:n_poses]
         new_err = [run.errors((ds.V[ds.source_of[i]], ds.F), [(ds.V[i], ds.F)], ds.V[[i]])[0] for i in idx]
         origin = "dataset split test_identities"
     else:
