@@ -32,6 +32,11 @@ what these rows measure), averaged over the poses of the row. Rows:
   1/2, 3/4; and ``pose_to_pose_within``, the same between the poses at 2/8 and 6/8 of each motion
   (smaller changes; a motion whose two poses coincide is left out).
 
+* ``cli_new_seed``: ``--cli-poses`` poses of a data_synth dataset with another seed (``--cli-seed``,
+  the default identity), each reconstructed through the command line as a user would
+  (``python -m pandas_nb interpolate --ckpt CKPT --source rest.obj --target pose.obj --frames 2``;
+  the frame at t = 1 against the pose).
+
 It prints a table and writes ``{"ckpt", "data", "results": [{"method", "experiment", "metric",
 "value", ...}], "goals": {...}}`` with ``--json`` (records in the format of ``evaluate --json``).
 Timings are not measured here.
@@ -206,12 +211,44 @@ def pose_to_pose(run, ds):
     return out
 
 
+def cli_new_seed(run, ckpt, family: str, n_poses: int, seed: int) -> float:
+    """Mean RMS/diag (translation removed) of ``n_poses`` poses of a fresh ``data_synth`` dataset
+    (seed ``seed``) reconstructed by ``python -m pandas_nb interpolate`` from their OBJ files."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from pandas_nb.mesh import load_mesh, save_mesh
+
+    with tempfile.TemporaryDirectory() as tmp:
+        data = data_synth.make_dataset(family, n_poses + 1, seed, str(Path(tmp) / "data"), n_scans=0,
+                                       n_partial_targets=0, progress=False)
+        ds = load_dataset(data)
+        rest = Path(tmp) / "rest.obj"
+        save_mesh(rest, ds.V[ds.source_index], ds.F)
+        errs = []
+        for i in [i for i in range(len(ds.V)) if i != ds.source_index][:n_poses]:
+            target, out = Path(tmp) / f"pose{i}.obj", Path(tmp) / f"frames{i}"
+            save_mesh(target, ds.V[i], ds.F)
+            subprocess.run([sys.executable, "-m", "pandas_nb", "interpolate", "--ckpt", str(ckpt), "--source", str(rest),
+                            "--target", str(target), "--frames", "2", "--out", str(out)], check=True,
+                           capture_output=True)
+            X, _ = load_mesh(sorted(out.glob("*.obj"))[-1])
+            errs.append(rms_over_diag(X, ds.V[i], align="centroid"))
+            run.record("cli_new_seed", "pandas", "rms_over_diag", errs[-1], pose=int(i), seed=int(seed))
+    run.record("cli_new_seed", "pandas", "rms_over_diag", float(np.mean(errs)), pose="mean", n=len(errs), seed=int(seed))
+    return float(np.mean(errs))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ckpt", default="hand", help="checkpoint file or shipped name")
     ap.add_argument("--data", required=True, help="data_synth dataset folder")
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--poses", type=int, default=20, help="test poses per row")
+    ap.add_argument("--cli-poses", type=int, default=8, help="poses of the command-line row (0: skip it)")
+    ap.add_argument("--cli-seed", type=int, default=1, help="data_synth seed of the command-line row")
     args = ap.parse_args()
     torch.set_num_threads(1)
     model = load_checkpoint(args.ckpt)
@@ -222,7 +259,9 @@ def main():
     rem = remesh(run, ds, args.poses, base)
     sc, raw, angles = scans(run, ds)
     p2p = pose_to_pose(run, ds)
+    cli = cli_new_seed(run, args.ckpt, ds.family, args.cli_poses, args.cli_seed) if args.cli_poses else float("nan")
     goals = {
+        "cli_new_seed_rms_over_diag": cli,
         "unseen_identities_ratio": unseen / base, "unseen_identities_rms_over_diag": unseen,
         **{f"remesh_{f}_ratio": e / base for f, (e, _) in rem.items()},
         "scan_in_dataset_frame_ratio": sc["scan_in_dataset_frame"] / sc["registered"],
@@ -237,6 +276,7 @@ def main():
     print(f"{'unseen identities':60s} {pct(unseen):>9s} {unseen / base:7.2f}  <= 1.25x and <= 1.2%   ({origin})")
     for f, (e, m) in rem.items():
         print(f"{f'source remeshed at {m} faces':60s} {pct(e):>9s} {e / base:7.2f}  <= 1.25x")
+    print(f"{f'new data_synth seed {args.cli_seed} through the command line':60s} {pct(cli):>9s} {cli / base:7.2f}")
     print(f"{'registered target (scan poses)':60s} {pct(sc['registered']):>9s} {1.0:7.2f}")
     for k, label in (("scan_in_dataset_frame", "scan in the dataset frame"),
                      ("scan_misaligned_aligned", "scan misaligned, aligned (align_target)"),
