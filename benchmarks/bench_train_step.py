@@ -23,6 +23,7 @@ the same run::
     python benchmarks/bench_train_step.py --threads 2 --against main
     python benchmarks/bench_train_step.py --threads 1 --processes 2 --against main   # two processes at once
     python benchmarks/bench_train_step.py --threads 1 --variants baseline compiled
+    python benchmarks/bench_train_step.py --denormals          # the denormal guard of DiffusionNet
 
 Variants (:data:`VARIANTS`): ``baseline`` is the step as :func:`pandas_nb.train.train_step` runs
 it; ``fast`` the step with the speed-ups that :class:`pandas_nb.config.TrainConfig` turns on by
@@ -149,6 +150,48 @@ def run(variants, steps: int, warmup: int, batch: int, threads: int, n: int, see
     return {v: {s: statistics.median(x) for s, x in times[v].items()} for v in variants}
 
 
+def denormal_study(n: int, seed: int, repeats: int = 3) -> dict:
+    """Median seconds of the encoder's forward and backward pass over a batch of five hand meshes,
+    with the denormal guard (:data:`pandas_nb.nn.diffusion_net.DENORMAL_FLOOR`), without it, and
+    without it but with torch's flush-to-zero (``torch.set_flush_denormal``). The diffusion times
+    are spread over [0, 0.3] (the range of trained models) so that some coefficients
+    ``exp(-lambda t)`` fall below float32's smallest normal number."""
+    from pandas_nb.nn.diffusion_net import DENORMAL_FLOOR
+
+    torch.set_num_threads(1)
+    ds = _dataset(n, seed, None)
+    model, _, bank = build("baseline", ds)
+    blocks = list(model.g.blocks) + list(model.f.features.blocks)
+    with torch.no_grad():
+        for blk in blocks:
+            blk.diffusion.diffusion_time.copy_(torch.linspace(0.0, 0.3, blk.diffusion.channels))
+    grp, pick, _ = bank.draw(torch.Generator().manual_seed(0), 4)
+    ctxs = [bank.ctx[int(i)] for i in pick]
+    evals = torch.stack([c.ops.evals for c in [grp.source, *ctxs]])
+    raw = torch.exp(-evals[..., None] * blocks[0].diffusion.diffusion_time)
+    tiny = torch.finfo(torch.float32).tiny
+    out = {"denormal_coefficients": int(((raw > 0) & (raw < tiny)).sum()), "coefficients": int(raw.numel())}
+
+    def once():
+        t0 = time.perf_counter()
+        model.shape_codes([grp.source, *ctxs]).square().sum().backward()
+        return time.perf_counter() - t0
+
+    cases = {"guard": (DENORMAL_FLOOR, False), "no_guard": (0.0, False), "no_guard_flush_to_zero": (0.0, True)}
+    times: dict = {k: [] for k in cases}
+    for _ in range(repeats):
+        for name, (floor, flush) in cases.items():
+            for blk in blocks:
+                blk.diffusion.floor = floor
+            torch.set_flush_denormal(flush)
+            for _ in range(3):
+                once()
+            times[name].append(statistics.median(once() for _ in range(15)))
+    torch.set_flush_denormal(False)
+    out.update({k: statistics.median(v) for k, v in times.items()})
+    return out
+
+
 def _worker_cmd(tree: Path, args, variants, out: str) -> list[str]:
     return [sys.executable, str(Path(__file__).resolve()), "--worker", "--threads", str(args.threads),
             "--steps", str(args.steps), "--warmup", str(args.warmup), "--batch", str(args.batch), "--n", str(args.n),
@@ -177,8 +220,19 @@ def main(argv=None) -> int:
     p.add_argument("--against", default=None, metavar="REF",
                    help="also time the step of the code at this git revision (a temporary worktree), alternating")
     p.add_argument("--json", default=None, help="write the medians here")
+    p.add_argument("--denormals", action="store_true",
+                   help="time the encoder with and without the denormal guard instead (one thread)")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.denormals:
+        r = denormal_study(args.n, args.seed, args.rounds)
+        print(f"{r['denormal_coefficients']} of {r['coefficients']} coefficients exp(-lambda t) would be float32 "
+              f"denormals (load average {os.getloadavg()[0]:.1f})")
+        for k in ("guard", "no_guard", "no_guard_flush_to_zero"):
+            print(f"{k:>24}: encoder forward and backward {r[k] * 1e3:6.1f} ms ({r[k] / r['guard']:.2f}x the guard's)")
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=1))
+        return 0
     if args.worker:
         result = run(args.variants, args.steps, args.warmup, args.batch, args.threads, args.n, args.seed)
         Path(args.json).write_text(json.dumps(result))
