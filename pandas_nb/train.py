@@ -561,6 +561,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--aggregator", choices=("spectral", "mean", "max"), default=None, help="global code aggregator")
     p.add_argument("--lambda-n", type=float, default=None, help="weight of the normal term")
     p.add_argument("--lambda-j", type=float, default=None, help="weight of the tangent Jacobian term (0: paper's loss)")
+    p.add_argument("--vertex-weighting", choices=("uniform", "motion"), default=None,
+                   help="vertex term: every vertex alike (default), or each weighted by the inverse of its motion")
     p.add_argument("--batch-size", type=int, default=None, help="targets per step and process (default 4)")
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 2e-3)")
     p.add_argument("--val-every", type=int, default=None, help="validation/checkpoint period in steps")
@@ -623,6 +625,8 @@ def cli_main(argv: list[str]) -> int:
         overrides["lambda_n"] = args.lambda_n
     if args.lambda_j is not None:
         overrides["lambda_j"] = args.lambda_j
+    if args.vertex_weighting is not None:
+        overrides["vertex_weighting"] = args.vertex_weighting
     if args.coord_scale is not None:
         overrides["coord_scale"] = args.coord_scale
     tdict = {"device": args.device, "seed": args.seed}
