@@ -241,7 +241,7 @@ def test_config_parts_settings_by_name_and_their_round_trip():
     assert isinstance(cfg.arch, PaNDaSArchitecture) and isinstance(cfg.resolution, ResolutionConfig)
     assert (cfg.arch.code_dim, cfg.loss.lambda_n, cfg.resolution.encode_faces) == (8, 0.5, 100)
     assert (cfg.code_dim, cfg.lambda_n, cfg.encode_faces) == (8, 0.5, 100)  # settings by name
-    assert set(cfg.to_dict()) == {"arch", "loss", "resolution"} and cfg.to_dict()["loss"] == {"lambda_n": 0.5, "lambda_j": 0.0}
+    assert set(cfg.to_dict()) == {"arch", "loss", "resolution"} and cfg.to_dict()["loss"] == {"lambda_n": 0.5, "lambda_j": 0.0, "vertex_weighting": "uniform", "motion_floor": 0.1}
     # dataclasses.replace takes settings by name and never shares a part with the original
     other = dataclasses.replace(cfg, coord_scale=2.0, lambda_j=1.0)
     assert (other.arch.coord_scale, other.loss.lambda_j, cfg.arch.coord_scale, cfg.loss.lambda_j) == (2.0, 1.0, 1.0, 0.0)
