@@ -224,8 +224,9 @@ def test_partial_pose_scores_of_a_model_that_does_nothing(ict_dataset):
 
 def test_shipped_ict_face_checkpoint_is_local():
     """A left-only smile from the code of the full smile: the mask confines the motion (the right half
-    moves about 4x less than without the mask) and the result comes closer to the true left-only pose
-    than the neutral face does; the numbers of metrics.json, with margin."""
+    moves at most half as much as without the mask, and half the true motion inside) and the
+    result comes closer to the true left-only pose than the neutral face does; the checkpoint's own
+    table (metrics.json) agrees. Properties with margins, not numbers of one set of weights."""
     entry = recorded_metrics("ict_face")
     model = load_checkpoint("ict_face")
     assert pretrained("ict_face").stat().st_size < 5_000_000
@@ -243,11 +244,12 @@ def test_shipped_ict_face_checkpoint_is_local():
     moved = np.linalg.norm(X - S, axis=1) / diag
     moved_both = np.linalg.norm(X_both - S, axis=1) / diag
     assert out.mean() > 0.2  # the right side of the face and the forehead
-    assert moved[out].mean() < 0.5 * moved_both[out].mean()  # measured 0.23
-    assert moved[out].mean() < 2.6e-3 and moved[out].max() < 2e-2  # measured 1.3e-3 and 9.4e-3
+    assert moved[out].mean() < 0.5 * moved_both[out].mean()  # the mask confines the motion
+    inside = np.sqrt((dL ** 2).sum(1))[~out] / diag
+    assert moved[out].mean() < 0.5 * inside.mean()  # outside, at most half the true motion inside
     err = np.sqrt(((X - (S + dL)) ** 2).sum(1).mean()) / diag
     nothing = np.sqrt((dL ** 2).sum(1).mean()) / diag
-    assert err < 0.8 * nothing  # measured 0.61
+    assert err < 0.8 * nothing
     item = next(r for r in entry["partials"]["items"] if r["item"] == "mouthSmile_L")
     assert err == pytest.approx(item["rms_over_diag"], rel=0.05)
     assert moved[out].mean() == pytest.approx(item["outside_displacement_mean"], rel=0.05)
@@ -255,8 +257,8 @@ def test_shipped_ict_face_checkpoint_is_local():
 
 def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_another():
     """The smile's code on the demo gallery's mouth region and the surprise's on its brows region:
-    closer to the exact mix than the neutral face (1.19% against 1.43% RMS/diag), mostly in the
-    mouth region; the brows hardly move (1.96% against 1.97%: the model has not learned them)."""
+    closer to the exact mix than the neutral face, by at least 10% over the face and 15% in the
+    mouth region (how the brows do is reported in docs/large_meshes.md)."""
     from pandas_nb.gallery import load_gallery
     from pandas_nb.interpolate import mix_codes
 
@@ -275,6 +277,6 @@ def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_an
     X = Interpolator(model, ctx, code=mix_codes(codes, masks)).frame(1.0)
     diag = bounding_box_diagonal(S)
     rms = lambda P, Q: np.sqrt(((P - Q) ** 2).sum(1).mean()) / diag  # noqa: E731
-    assert rms(X, exact) < 0.9 * rms(S, exact)  # measured 1.19% against 1.43%
+    assert rms(X, exact) < 0.9 * rms(S, exact)
     mouth = np.unique(F[regions["mouth"] > 0.5])
-    assert rms(X[mouth], exact[mouth]) < 0.85 * rms(S[mouth], exact[mouth])  # measured 2.11% against 2.85%
+    assert rms(X[mouth], exact[mouth]) < 0.85 * rms(S[mouth], exact[mouth])
