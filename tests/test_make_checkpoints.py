@@ -81,9 +81,10 @@ def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
     state, and the metrics entry with the full-resolution and partial-pose scores."""
     recipe = mc.RECIPES["ict_face"]
     assert recipe["model"]["encode_faces"] == COARSE_FACES
-    assert recipe["train"].get("time_budget", 0) == 0 and recipe["train"]["seed"] == 0  # fixed steps: reproducible
+    # every recipe stops on a plateau, with a step cap and a time cap for a loaded machine
+    assert recipe["train"]["schedule"] == "plateau" and recipe["train"]["steps"] > 0 and recipe["train"]["seed"] == 0
     tiny = {**recipe, "data": {**recipe["data"], "n": 4}, "preset": "tiny", "nproc": 1,
-            "train": {**recipe["train"], "steps": 2, "batch_size": 2, "val_every": 2}}
+            "train": {**recipe["train"], "steps": 2, "batch_size": 2, "val_every": 2, "compile": False}}
     monkeypatch.setitem(mc.RECIPES, "ict_face", tiny)
     assert mc.main(["--families", "ict_face", "--out", str(tmp_path / "ck"), "--work", str(tmp_path / "work"),
                     "--quiet", "--cache-dir", str(tmp_path / "cache")]) == 0
@@ -123,7 +124,7 @@ def test_make_checkpoints_trains_a_recipe_under_torchrun(tmp_path, monkeypatch):
 def test_another_model_kind_has_a_recipe_of_its_family():
     rec = mc.recipe("njf_hand")
     cfg = mc.model_config(rec)
-    assert isinstance(cfg, NJFConfig) and cfg == NJFConfig.preset("cpu-fast")
+    assert isinstance(cfg, NJFConfig) and cfg == NJFConfig.preset("cpu-fast", **mc.LOSS)
     assert rec["data"] == mc.recipe("hand")["data"] and rec["train"] == mc.recipe("hand")["train"]
     assert rec["nproc"] == mc.recipe("hand")["nproc"]
 

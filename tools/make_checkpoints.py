@@ -73,9 +73,22 @@ CURVES_DIR = ROOT / "docs" / "learning_curves"
 #: steps averaged into one point of the training curves that a shipped checkpoint and docs keep
 CURVE_WINDOW = 10
 
+#: how every recipe trains (TrainConfig fields): it stops on a plateau of the validation error
+#: (three validations without a 1% improvement drop the learning rate by 0.3x; the plateau after the
+#: third drop ends the run, and the weights of the best validation are kept), with two caps, 8000
+#: steps and 26 minutes of training loop, so that a recipe takes at most about 30 minutes on two
+#: quiet cores (data and operators included). A run the step cap or the plateau stops is
+#: reproducible step for step; one the time cap stops (a loaded machine) depends on the machine's
+#: speed, and the table says which cap stopped it (``schedule``).
+PLATEAU = {"schedule": "plateau", "patience": 3, "min_improvement": 0.01, "lr_decay": 0.3, "max_decays": 3,
+           "steps": 8000, "time_budget": 1560.0, "compile": True}
+
+#: the loss of every recipe: the paper's vertex and normal terms plus the tangent Jacobian term
+#: (NJF's), which an ablation at equal steps showed to help (docs/measured.md, "The loss")
+LOSS = {"lambda_j": 0.05}
+
 #: the recipe of every checkpoint name (see the module docstring); "nproc": training processes
-#: (torchrun, one thread each, gloo). Steps are fixed (not a time budget), so that a rebuild does not
-#: depend on the machine's load; they are calibrated to about 9-10 minutes on two quiet cores.
+#: (torchrun, one thread each, gloo).
 RECIPES: dict[str, dict] = {
     # hand: 16 identities of about 60 poses (more identities generalise better at the same number of
     # poses), and 32 poses per identity also encoded on scan-like meshes (the 1250- and 2500-face
@@ -84,37 +97,40 @@ RECIPES: dict[str, dict] = {
     "hand": {"family": "hand",
              "data": {"n": 1000, "seed": 0, "identities": 16, "holdout_identities": 3, "holdout_poses": 12,
                       "remeshed_faces": [1000, 1250, 2500, 3000]},
-             "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 2300, "lr": 3e-3, "batch_size": 4, "val_every": 575, "seed": 0,
+             "model_kind": "pandas", "preset": "cpu-fast", "model": dict(LOSS), "nproc": 2,
+             "train": {**PLATEAU, "lr": 3e-3, "batch_size": 4, "val_every": 250, "seed": 0,
                        "augment_faces": [1250, 2500], "augment_poses": 32, "augment_fraction": 0.5}},
     "body": {"family": "body",
-             "data": {"n": 320, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
-             "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+             "data": {"n": 640, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
+             "model_kind": "pandas", "preset": "cpu-fast", "model": dict(LOSS), "nproc": 2,
+             "train": {**PLATEAU, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
     "face": {"family": "face",
-             "data": {"n": 320, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
-             "model_kind": "pandas", "preset": "cpu-fast", "model": {}, "nproc": 2,
-             "train": {"steps": 1000, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+             "data": {"n": 640, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
+             "model_kind": "pandas", "preset": "cpu-fast", "model": dict(LOSS), "nproc": 2,
+             "train": {**PLATEAU, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
     # ict_face: trains on the face decimated to 2000 faces, in raw coordinates (its deformations are
-    # 0.6% of the bounding-box diagonal: scaled by it, the code hardly learns in the first steps); a
-    # fixed number of steps that takes about 10 minutes of two quiet cores (benchmarks/bench_coarse.py),
-    # about 12 with the data, the operators and the scores
+    # 0.6% of the bounding-box diagonal: scaled by it, the code hardly learns in the first steps)
     "ict_face": {"family": "ict_face", "data": {"n": 500, "seed": 0},
-                 "model_kind": "pandas", "preset": "cpu-fast", "model": {"encode_faces": 2000, "coord_scale": 1.0},
-                 "nproc": 2,
-                 "train": {"steps": 2400, "lr": 3e-3, "batch_size": 4, "val_every": 600, "seed": 0,
+                 "model_kind": "pandas", "preset": "cpu-fast",
+                 "model": {**LOSS, "encode_faces": 2000, "coord_scale": 1.0}, "nproc": 2,
+                 "train": {**PLATEAU, "lr": 3e-3, "batch_size": 4, "val_every": 250, "seed": 0,
                            "normalize_scale": False}},
     # the hand trained on registered targets only (the paper's training), to report next to "hand"
     "hand_registered": {"base": "hand", "train": {"augment_faces": []}},
-    # the companions of pandas_nb.evaluate (COMPANIONS, in experiments/checkpoints/): same data, steps and
-    # processes as the family's model
-    "njf_hand": {"base": "hand", "model_kind": "njf", "preset": "cpu-fast"},
-    "njf_body": {"base": "body", "model_kind": "njf", "preset": "cpu-fast"},
-    "njf_face": {"base": "face", "model_kind": "njf", "preset": "cpu-fast"},
+    # the companions of pandas_nb.evaluate (COMPANIONS, in experiments/checkpoints/): same data, loss,
+    # schedule and processes as the family's model
+    "njf_hand": {"base": "hand", "model_kind": "njf", "preset": "cpu-fast", "model": dict(LOSS)},
+    "njf_body": {"base": "body", "model_kind": "njf", "preset": "cpu-fast", "model": dict(LOSS)},
+    "njf_face": {"base": "face", "model_kind": "njf", "preset": "cpu-fast", "model": dict(LOSS)},
     "hand_meanpool": {"base": "hand", "model": {"aggregator": "mean"}},
     "hand_maxpool": {"base": "hand", "model": {"aggregator": "max"}},
     "hand_no_normal": {"base": "hand", "model": {"lambda_n": 0.0}},
     "hand_signed": {"base": "hand", "model": {"spectral_descriptor": "signed"}},
+    # the spread over training seeds of the hand's PaNDaS and of its nearest competitor (docs/results.md)
+    "hand_seed1": {"base": "hand", "train": {"seed": 1}},
+    "hand_seed2": {"base": "hand", "train": {"seed": 2}},
+    "njf_hand_seed1": {"base": "njf_hand", "train": {"seed": 1}},
+    "njf_hand_seed2": {"base": "njf_hand", "train": {"seed": 2}},
 }
 
 _MERGED = ("model", "train", "data")
