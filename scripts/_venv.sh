@@ -25,7 +25,7 @@ _pandas_nb_install_key() {  # the stamp's first line: what the install depends o
         "$venv_py" -c 'import sys; print(sys.version)'
         printf '%s\n' "${TORCH_SPEC:-torch==2.13.0}" "$mode"
         cat pyproject.toml
-        [ "$mode" = pinned ] && cat constraints.txt
+        if [ "$mode" = pinned ]; then cat constraints.txt; fi   # (an `a && b` here fails under pipefail)
     } | sha256sum | cut -d' ' -f1
 }
 

@@ -31,7 +31,8 @@ def project(tmp_path):
 def _ensure(root, extras="", **env):
     run_env = {k: v for k, v in os.environ.items() if not k.startswith("PANDAS_NB_")}
     run_env.update(env)
-    subprocess.run(["bash", "-c", f'source scripts/_venv.sh && ensure_venv "{extras}"'], cwd=root, env=run_env,
+    # the same shell options as the scripts that source it (scripts/test.sh, lab.sh, demo.sh)
+    subprocess.run(["bash", "-c", f'set -euo pipefail; source scripts/_venv.sh; ensure_venv "{extras}"'], cwd=root, env=run_env,
                    check=True, capture_output=True, text=True)
 
 
@@ -63,6 +64,8 @@ def test_unpinned_installs_without_the_constraints(project):
     root, log = project
     _ensure(root, "", PANDAS_NB_UNPINNED="1")
     assert len(_installs(log)) == 1 and "constraints.txt" not in _installs(log)[0]
+    _ensure(root, "", PANDAS_NB_UNPINNED="1")   # its stamp holds: no second install
+    assert len(_installs(log)) == 1
     _ensure(root, "")                       # back to the pinned versions: install again
     assert len(_installs(log)) == 2 and "-c constraints.txt" in _installs(log)[1]
 
