@@ -103,6 +103,10 @@ def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
     assert p["n"] == 42 and set(p["by_side"]) == {"L", "R"}
     assert p["max"]["vertex_blend_rms_over_diag"] < 0.05 * p["mean"]["partial_motion_rms_over_diag"]
     assert "linear" in entry["interpolation"]
+    # trained in raw coordinates: its vertex term is not in diagonal units, so no training RMS/diag
+    curve = json.loads((tmp_path / "ck" / "ict_face.json").read_text())
+    assert "train_rms_over_diag" not in curve and "train_rms_over_diag" not in ck["curves"]
+    assert curve["val_step"] == ck["curves"]["val_step"] and len(curve["loss"]) == len(curve["step"])
 
 
 @pytest.mark.timeout(240)

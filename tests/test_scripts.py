@@ -76,3 +76,18 @@ def test_constraints_pin_every_requirement_but_torch():
     assert "torch" not in pins and "pandas-nb" not in pins
     for name in ("libigl", "numpy", "scipy", "pythreejs", "ipywidgets", "jupyterlab", "voila", "pytest", "nbval"):
         assert name in pins, name
+
+
+@pytest.mark.slow
+def test_the_wheel_stays_under_8_mb(tmp_path):
+    """The wheel carries the shipped models, their galleries and the ICT face, and nothing of the
+    experiments: at most 8 MB (issue 18)."""
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path)], check=True, capture_output=True, text=True)
+    (wheel,) = tmp_path.glob("pandas_nb-*.whl")
+    import zipfile
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "pandas_nb/checkpoints/hand.pt" in names and "pandas_nb/data/ict_face/ict_face_expressions.npz" in names
+    assert not any(n.startswith(("experiments/", "tools/", "tests/")) for n in names)
+    assert not any(n.endswith(("njf_hand.pt", "hand_meanpool.pt")) for n in names)
+    assert wheel.stat().st_size <= 8_000_000, f"the wheel is {wheel.stat().st_size / 1e6:.2f} MB, over 8 MB"

@@ -257,8 +257,9 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
         _train(rec, data, out_path, progress, cache_dir)
     train_wall = time.perf_counter() - t_train
     shown = "python " + " ".join(cmd) + " --out DIR"
-    write_learning_curve(name, read_checkpoint(out_path)["curves"], curves_dir)
-    _ship(out_path, shown)
+    diagonal_units = rec["train"].get("normalize_scale", True) is not False
+    write_learning_curve(name, read_checkpoint(out_path)["curves"], curves_dir, diagonal_units)
+    _ship(out_path, shown, diagonal_units)
     metrics = read_checkpoint(out_path)["metrics"]
     steps = metrics.get("steps", tc.steps)
     ds = load_dataset(data)
@@ -313,13 +314,15 @@ def _train(rec: dict, data, out_path, progress: bool, cache_dir) -> None:
     train(ds, out_path, cfg, TrainConfig(**rec["train"]), progress=progress, cache_dir=cache_dir)
 
 
-def learning_curve(curves: dict, window: int = CURVE_WINDOW) -> dict:
+def learning_curve(curves: dict, window: int = CURVE_WINDOW, diagonal_units: bool = True) -> dict:
     """The learning curve of a run's ``curves`` (:func:`pandas_nb.train.train`): the per-step
     training curves averaged over windows of ``window`` steps (``step``: each window's last step;
     ``loss``, ``mse``, ``normal``, ``jacobian``, ``lr``), the training error as RMS over the
     diagonal (``train_rms_over_diag = sqrt(3 mse)``: the vertex term is a mean over coordinates in
     units of the diagonal), and the validation points as they are (``val_step``,
-    ``val_rms_over_diag``, ``val_seconds``: training seconds at each validation).
+    ``val_rms_over_diag``, ``val_seconds``: training seconds at each validation). A run trained in
+    raw coordinates (``normalize_scale=False``, the ICT face) has its vertex term in those units:
+    with ``diagonal_units=False`` the curve has no ``train_rms_over_diag``.
 
     >>> c = learning_curve({"step": [0, 1, 2, 3], "loss": [4.0, 2.0, 1.0, 1.0], "mse": [3.0, 3.0, 0.03, 0.03],
     ...                     "lr": [1.0] * 4, "val_step": [4], "val_rms_over_diag": [0.2], "val_seconds": [9.5]}, 2)
@@ -336,7 +339,7 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW) -> dict:
         for k in names:
             part = curves[k][a:a + window]
             out[k].append(float(sum(part) / len(part)))
-    if "mse" in out:
+    if "mse" in out and diagonal_units:
         out["train_rms_over_diag"] = [float((3.0 * max(m, 0.0)) ** 0.5) for m in out["mse"]]
     for k in ("val_step", "val_rms_over_diag", "val_seconds"):
         if k in curves:
@@ -344,7 +347,7 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW) -> dict:
     return out
 
 
-def write_learning_curve(name: str, curves: dict, folder=None) -> tuple[Path, Path]:
+def write_learning_curve(name: str, curves: dict, folder=None, diagonal_units: bool = True) -> tuple[Path, Path]:
     """Write ``<name>.json`` (:func:`learning_curve`) and ``<name>.png`` (training and validation
     RMS/diag against steps and against training minutes) into ``folder`` (default
     :data:`CURVES_DIR`); returns both paths."""
@@ -353,7 +356,7 @@ def write_learning_curve(name: str, curves: dict, folder=None) -> tuple[Path, Pa
 
     folder = CURVES_DIR if folder is None else Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    c = learning_curve(curves)
+    c = learning_curve(curves, diagonal_units=diagonal_units)
     js = folder / f"{name}.json"
     js.write_text(json.dumps(c) + "\n")
     fig = Figure(figsize=(9.0, 3.4), dpi=100, facecolor="white")
@@ -373,11 +376,15 @@ def write_learning_curve(name: str, curves: dict, folder=None) -> tuple[Path, Pa
                              label="training batches")
     by_step.set_xlabel("step")
     by_time.set_xlabel("training time (minutes)")
+    if not by_time.lines:  # a run from before the validation times were recorded
+        by_time.text(0.5, 0.5, "no training times recorded\nwith this run's validations", ha="center",
+                     va="center", transform=by_time.transAxes, color="0.4")
     for ax in (by_step, by_time):
         ax.set_ylabel("RMS / diagonal (%)")
-        ax.set_yscale("log")
+        if ax.lines:
+            ax.set_yscale("log")
+            ax.legend(fontsize=8)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
     fig.suptitle(f"{name}: learning curve", fontsize=10)
     fig.tight_layout()
     png = folder / f"{name}.png"
@@ -385,7 +392,7 @@ def write_learning_curve(name: str, curves: dict, folder=None) -> tuple[Path, Pa
     return js, png
 
 
-def _ship(path: Path, data_path: str) -> None:
+def _ship(path: Path, data_path: str, diagonal_units: bool = True) -> None:
     """Rewrite a checkpoint in its shipped form: no optimiser state (``{}``: resuming starts a fresh
     AdamW), ``data_path`` instead of the folder it was trained from, and the training curves as
     :func:`learning_curve` keeps them (window means; the validation points as they are)."""
@@ -396,7 +403,7 @@ def _ship(path: Path, data_path: str) -> None:
     data = json.loads(raw["data"])
     data["path"] = data_path
     raw["data"] = json.dumps(data)
-    raw["curves"] = json.dumps(learning_curve(json.loads(raw["curves"])))
+    raw["curves"] = json.dumps(learning_curve(json.loads(raw["curves"]), diagonal_units=diagonal_units))
     tmp = path.with_name(f".{path.name}.ship{os.getpid()}")
     torch.save(raw, tmp)
     os.replace(tmp, path)
