@@ -60,6 +60,7 @@ def test_rigid_align_recovers_a_rotation_of_another_triangulation(shapes):
     assert _angle(only.rotation @ R) > 20.0 and only.residual > 1.5 * fit.residual
 
 
+@pytest.mark.slow
 def test_rigid_align_with_holes_and_as_a_point_cloud(shapes):
     (V, F), _ = shapes
     R = Rotation.from_rotvec([0.15, 0.2, -0.3]).as_matrix()

@@ -8,6 +8,7 @@ import pytest
 from pandas_nb import checkpoint, cli
 
 
+@pytest.mark.slow
 def test_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "pandas_nb", "--help"], capture_output=True, text=True, check=True)
     assert "interpolate" in out.stdout and "train" in out.stdout
@@ -96,6 +97,7 @@ def test_interpolate_command_writes_sorted_frames(tmp_path, capsys, checkpoints,
     assert f"has {len(F) + 1} values; the source mesh has {len(F)} faces and {len(V)} vertices" in err
 
 
+@pytest.mark.slow
 def test_interpolate_command_with_a_scan_target(tmp_path, checkpoints, sphere):
     import json
 

@@ -59,6 +59,7 @@ def test_coarse_dataset_carries_every_pose(family):
         coarse_dataset(family, other)
 
 
+@pytest.mark.slow
 def test_train_coarse_decode_fine(family, trained):
     model = trained.model
     assert model.config.encode_faces == COARSE and trained.checkpoint is not None
@@ -99,6 +100,7 @@ def test_train_coarse_decode_fine(family, trained):
     assert model.coarse_map(model.prepare(scan, F4)).n_faces_coarse <= COARSE
 
 
+@pytest.mark.slow
 def test_local_features_on_the_coarse_mesh(family, trained):
     model = load_checkpoint(trained.checkpoint)
     ctx = model.prepare(family.source, family.F)
@@ -115,6 +117,7 @@ def test_local_features_on_the_coarse_mesh(family, trained):
     assert scores["full"]["rms_over_diag_mean"] > 0 and scores["coarse"]["rms_over_diag_mean"] > 0
 
 
+@pytest.mark.slow
 def test_the_full_resolution_experiment_records_the_sheet(family, trained):
     """The registry's full_resolution: the sheet of evaluate_full_resolution per method, its means as
     records, and the other local features from a second model (the first one is left as it is)."""
@@ -140,6 +143,7 @@ def test_the_full_resolution_experiment_records_the_sheet(family, trained):
     assert twin["coarse"]["rms_over_diag_mean"] == pytest.approx(direct["coarse"]["rms_over_diag_mean"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_coarse_training_is_deterministic_and_resumes_exactly(family, tmp_path):
     tc = TrainConfig(steps=6, batch_size=2, lr=3e-3, warmup=2, val_every=3, seed=1)
     a = train(family, tmp_path / "a.pt", TINY_COARSE, tc, progress=False, cache_dir=False)
@@ -150,6 +154,7 @@ def test_coarse_training_is_deterministic_and_resumes_exactly(family, tmp_path):
         torch.testing.assert_close(b.model.state_dict()[k], v, rtol=0, atol=0)
 
 
+@pytest.mark.slow
 def test_small_sources_train_at_full_resolution(family):
     tc = TrainConfig(steps=2, batch_size=2, val_every=2)
     rule = encoder_resolution(TINY, len(family.F))  # 1280 faces: below the rule
@@ -169,6 +174,7 @@ def test_small_sources_train_at_full_resolution(family):
         encoder_resolution(TINY, 1280, 2)
 
 
+@pytest.mark.slow
 def test_the_train_command_trains_coarse(family, tmp_path, capsys):
     from pandas_nb.dataset import save_dataset
     from pandas_nb.train import cli_main
@@ -197,6 +203,7 @@ def ict_dataset(tmp_path_factory):
     return load_dataset(out)
 
 
+@pytest.mark.slow
 def test_partial_pose_scores_of_a_model_that_does_nothing(ict_dataset):
     torch.manual_seed(0)
     model = PaNDaS(TINY).eval()  # zero last layer: every Jacobian is the identity
@@ -222,6 +229,7 @@ def test_partial_pose_scores_of_a_model_that_does_nothing(ict_dataset):
         mean("vertex_blend_rms_over_diag"))
 
 
+@pytest.mark.slow
 def test_shipped_ict_face_checkpoint_is_local():
     """A left-only smile from the code of the full smile: the mask confines the motion (the right half
     moves at most half as much as without the mask, and half the true motion inside) and the
@@ -255,6 +263,7 @@ def test_shipped_ict_face_checkpoint_is_local():
     assert moved[out].mean() == pytest.approx(item["outside_displacement_mean"], rel=0.05)
 
 
+@pytest.mark.slow
 def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_another():
     """The smile's code on the demo gallery's mouth region and the surprise's on its brows region:
     closer to the exact mix than the neutral face, by at least 10% over the face and 15% in the

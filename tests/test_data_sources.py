@@ -33,6 +33,7 @@ def templates(multi):
     return [T if i == 0 else data_synth.with_identity(T, e["identity"]) for i, e in enumerate(multi.meta["identities"])]
 
 
+@pytest.mark.slow
 def test_sources_and_source_of_are_consistent(multi):
     n_all = N + H * (M + 1)
     assert len(multi) == n_all
@@ -230,6 +231,7 @@ def test_bad_arguments(tmp_path):
     assert not os.listdir(tmp_path), "a refused dataset writes nothing"
 
 
+@pytest.mark.slow
 def test_cli_several_sources_same_seed_same_bytes(tmp_path):
     args = ["make", "--family", "hand", "--n", "7", "--faces", str(FACES), "--frames", "2", "--scans", "1",
             "--identities", "2", "--holdout-identities", "1", "--remeshed-faces", "1200", "--quiet"]

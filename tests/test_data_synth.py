@@ -36,6 +36,7 @@ def _check_surface(T, faces):
     assert q["min"] > 15.0 and q["p1"] > 25.0, q
 
 
+@pytest.mark.slow
 def test_template_surface_small(tmpl):
     _check_surface(tmpl, SMALL_FACES[tmpl.family])
 
@@ -303,6 +304,7 @@ def test_clear_errors():
         data_synth.make_dataset("hand", 2, 0, "/nonexistent", faces=SMALL_FACES["hand"], progress=False)
 
 
+@pytest.mark.slow
 def test_cli_same_seed_same_bytes(tmp_path):
     args = ["make", "--family", "hand", "--n", "6", "--faces", str(SMALL_FACES["hand"]), "--frames", "3", "--scans", "1", "--quiet"]
     for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
@@ -333,6 +335,7 @@ def test_dataset_options_as_one_object_or_as_keywords(tmp_path):
         data_synth.make_dataset("hand", 6, 5, str(tmp_path / "d"), n_identities=2)
 
 
+@pytest.mark.slow
 def test_with_identity_keeps_connectivity(tmp_path):
     T = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
     idn = {"scale": 1.08, "finger_length": 1.1, "finger_width": 1.06, "palm_width": 0.94}

@@ -67,6 +67,7 @@ def app(tmp_path_factory):
     return DemoApp(["hand", "body"], out_dir=tmp_path_factory.mktemp("demo_out"), n_steps=5)
 
 
+@pytest.mark.slow
 def test_frames_are_the_masked_interpolation(app):
     from pandas_nb.interpolate import Interpolator
 
@@ -157,6 +158,7 @@ def test_upload_messages_on_the_page(app):
     app.editor.loaded_box.value = False
 
 
+@pytest.mark.slow
 def test_switching_the_model(app):
     hand_state, hand_editor = app.state, app.editor
     app.model_dropdown.value = "body"
@@ -188,6 +190,7 @@ def test_unknown_models_are_refused(tmp_path):
         DemoApp(["dragon"], out_dir=tmp_path)
 
 
+@pytest.mark.slow
 def test_the_demo_does_not_need_data_synth(tmp_path):
     code = ("import sys; from pandas_nb.demo import app_from_environment; app = app_from_environment(); "
             "assert 'data_synth' not in sys.modules, 'data_synth imported'; print(app.models)")

@@ -56,6 +56,7 @@ def _records(ev, experiment, metric):
     return {r["method"]: r for r in ev.results if r["experiment"] == experiment and r["metric"] == metric}
 
 
+@pytest.mark.slow
 def test_every_experiment_reports_its_methods_with_units_and_translation(result):
     assert result.settings["skipped"] == {}
     keys = {(r["method"], r["experiment"], r["metric"]) for r in result.results}
@@ -73,6 +74,7 @@ def test_every_experiment_reports_its_methods_with_units_and_translation(result)
     json.dumps(result.to_json())                                  # JSON-able
 
 
+@pytest.mark.slow
 def test_reconstruction_and_scan_records_equal_a_direct_computation(hand_data, result):
     S, F = hand_data.source, hand_data.F
     test = [int(i) for i in hand_data.split("test")]
@@ -89,6 +91,7 @@ def test_reconstruction_and_scan_records_equal_a_direct_computation(hand_data, r
     assert _records(result, "scan", "chamfer_as_solved")["input"]["value"] < 0.01
 
 
+@pytest.mark.slow
 def test_interpolation_scores_the_inner_frames_of_each_linear_run(hand_data, result):
     F, S = hand_data.F, hand_data.source
     rows, dist = [], []
@@ -107,6 +110,7 @@ def test_interpolation_scores_the_inner_frames_of_each_linear_run(hand_data, res
     assert sum(d["value"] * d["n"] for d in det) / sum(d["n"] for d in det) == pytest.approx(np.mean(rows))
 
 
+@pytest.mark.slow
 def test_local_baselines_leave_the_outside_exactly_in_place(hand_data, result):
     loc = _records(result, "local", "locality")
     assert loc["linear"]["value"] == 0.0 and loc["arap"]["value"] == 0.0
@@ -149,6 +153,7 @@ def test_companions_of_a_shipped_name(tmp_path):
     assert set(found) == {"njf"} and missing["pandas_signed"] == "body_signed"
 
 
+@pytest.mark.slow
 def test_evaluate_command_writes_the_flat_records(hand_data, tmp_path):
     torch.manual_seed(0)
     model = random_model(2, std=0.05)
@@ -170,6 +175,7 @@ def test_evaluate_command_writes_the_flat_records(hand_data, tmp_path):
     assert bad.returncode == 2 and "METHOD=CKPT" in bad.stderr
 
 
+@pytest.mark.slow
 def test_bad_arguments_are_refused(hand_data):
     with pytest.raises(ValueError, match="unknown experiments"):
         evaluate({}, hand_data, experiments=["timing"])
@@ -185,6 +191,7 @@ def test_bad_arguments_are_refused(hand_data):
     assert "config.encode_faces" in ev.settings["skipped"]["full_resolution"] and ev.results == []
 
 
+@pytest.mark.slow
 def test_normal_ablation_alone_decodes_the_same_in_between_frames(hand_data, result):
     """normal_ablation asked for alone decodes the frames that interpolation decodes when both run."""
     models = {"pandas": random_model(0, std=0.05), "pandas_no_normal": random_model(1, std=0.05)}

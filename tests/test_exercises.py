@@ -75,12 +75,14 @@ def test_lesson03(hand):
     assert rot["grouped"] < 1e-12 and rot["degrees 1 and 2 together"] < 1e-12 and rot["no groups"] > 1e-3
 
 
+@pytest.mark.slow
 def test_lesson03_remesh_study_runs_and_wide_groups_help():
     study = lesson03.remesh_study(n_coeffs=(8,), rtols=(1e-3, 0.15))
     assert set(study) == {(name, 8, rtol) for name in ("spectral, magnitude", "spectral, Gram") for rtol in (1e-3, 0.15)}
     assert study[("spectral, magnitude", 8, 0.15)] < study[("spectral, magnitude", 8, 1e-3)]
 
 
+@pytest.mark.slow
 def test_lesson04(hand):
     from pandas_nb.checkpoint import load_checkpoint
 
@@ -164,6 +166,7 @@ def test_lesson05(hand):
     assert graded(checks.lambda_raw, lam, 1e-4, 1.389) and not graded(checks.lambda_raw, 1e-4 / 1.389 ** 2, 1e-4, 1.389)
 
 
+@pytest.mark.slow
 def test_lesson05_louder_normal_term_lowers_the_normal_term():
     from pandas_nb.config import PaNDaSConfig, TrainConfig
 
@@ -175,6 +178,7 @@ def test_lesson05_louder_normal_term_lowers_the_normal_term():
     assert out["louder"]["normal"] < out["off"]["normal"]
 
 
+@pytest.mark.slow
 def test_lesson06(hand, shipped, fist):
     import tempfile
 
@@ -205,6 +209,7 @@ def test_lesson06(hand, shipped, fist):
     assert all(0 <= v < 1 for v in loc.values())
 
 
+@pytest.mark.slow
 def test_lesson07(hand, shipped):
     from pandas_nb import masks
 
@@ -234,6 +239,7 @@ def test_lesson07(hand, shipped):
     assert max(errs.values()) < 10.0
 
 
+@pytest.mark.slow
 def test_appendix_a1(hand, shipped, fist):
     from pandas_nb import interpolate
     from pandas_nb.baselines import JacobianInterpolation
@@ -259,6 +265,7 @@ def test_appendix_a1(hand, shipped, fist):
     assert stale["stale"] > 1e-3 and stale["after_refresh"] < 1e-12
 
 
+@pytest.mark.slow
 def test_lesson08(hand):
     from scipy.spatial.transform import Rotation
 
@@ -286,6 +293,7 @@ def test_lesson08(hand):
     assert noisy[("noise", 0.01)] > noisy[("noise", 0.0)]
 
 
+@pytest.mark.slow
 def test_lesson10():
     from pandas_nb.checkpoint import load_checkpoint
     from pandas_nb.data import load_ict_face
@@ -312,6 +320,7 @@ def test_lesson10():
     assert ratios["browInnerUp"] > ratios["mouthSmile"]                       # the brows are learned worse
 
 
+@pytest.mark.slow
 def test_lesson09(hand):
     from pandas_nb.checkpoint import load_checkpoint
 

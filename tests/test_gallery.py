@@ -26,6 +26,7 @@ def test_shipped_galleries_are_small_and_consistent():
         assert g.labels[c] == g.part_names.index(RECIPES[name]["ball"][0]) and radius > 0 and falloff >= 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family", ["hand", "face"])
 def test_shipped_gallery_is_what_the_recipe_builds(family):
     import data_synth

@@ -147,6 +147,7 @@ def test_soft_mask_of_the_symmetric_offset_gives_the_one_sided_pose(face):
     np.testing.assert_allclose(mR, [0.25, 0])
 
 
+@pytest.mark.slow
 def test_cli_same_seed_same_bytes(tmp_path):
     for name, seed in (("a", "2"), ("b", "2"), ("c", "3")):
         r = data_synth_cli("make", "--family", "ict_face", "--n", "4", "--seed", seed, "--out", str(tmp_path / name), "--quiet")

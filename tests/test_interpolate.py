@@ -141,6 +141,7 @@ def test_soft_mask_gives_each_face_its_own_time(setup):
     assert np.all(dev[mask == 0] == 0)
 
 
+@pytest.mark.slow
 def test_pose_mixing_with_complementary_masks(setup):
     model, V, F, ctx_S, ctx_T, ctx_T2 = setup
     M = mask_from_vertices(F, len(V), np.flatnonzero(V[:, 0] > 0), rule="min")
@@ -301,6 +302,7 @@ def hand(tmp_path_factory):
     return load_dataset(out)
 
 
+@pytest.mark.slow
 def test_part_mask_and_scan_target_on_a_synthetic_hand(hand):
     from pandas_nb.masks import mask_from_parts
 
@@ -332,6 +334,7 @@ def test_part_mask_and_scan_target_on_a_synthetic_hand(hand):
 # --------------------------------------------------------------------------- pose to pose
 
 
+@pytest.mark.slow
 def test_start_at_the_source_is_the_plain_interpolation(setup):
     model, V, F, ctx_S, ctx_T, _ = setup
     mask = geodesic_ball_mask(V, F, 5, radius=0.6, falloff=0.5)
@@ -407,6 +410,7 @@ def shipped_hand():
     return model, (np.array(T.V), np.array(T.F)), T.pose(params), (T2.pose(params), np.array(T2.F))
 
 
+@pytest.mark.slow
 def test_a_rotated_scan_is_aligned_before_encoding(shipped_hand):
     """A copy of a pose with another connectivity, turned by 20 degrees: aligned, it reconstructs like
     the unturned copy (both go through the alignment); unaligned, it does not."""

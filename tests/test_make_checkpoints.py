@@ -17,6 +17,7 @@ from tools import make_checkpoints as mc
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
     """The checkpoint recipe runs the data_synth command, trains, ships the file and records metrics (tiny sizes)."""
     rec = {"family": "hand", "data": {"n": 8, "seed": 0, "faces": 900, "scans": 0, "frames": 2},
@@ -76,6 +77,7 @@ def test_recipes_resolve_their_bases():
         mc.recipe("z", book)
 
 
+@pytest.mark.slow
 def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
     """The ict_face recipe (tiny sizes): coarse training, the file without optimiser
     state, and the metrics entry with the full-resolution and partial-pose scores."""
@@ -109,6 +111,7 @@ def test_the_ict_face_recipe_end_to_end(tmp_path, monkeypatch):
     assert curve["val_step"] == ck["curves"]["val_step"] and len(curve["loss"]) == len(curve["step"])
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_make_checkpoints_trains_a_recipe_under_torchrun(tmp_path, monkeypatch):
     """The recipe path for nproc > 1: every process runs the worker with the resolved recipe."""

@@ -195,6 +195,7 @@ def test_shift_invert_path_matches_dense_solve():
 
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("level, k", [(3, 9), (3, 16), (4, 16)])
 def test_shift_invert_finds_every_copy_of_a_repeated_eigenvalue(level, k):
     """Icosphere spectra are exactly repeated (2l + 1 copies for l <= 2); a single Lanczos run

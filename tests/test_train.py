@@ -34,6 +34,7 @@ def _equal_weights(a, b):
     return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lambda_j", [0.0, 1.0])
 def test_training_reduces_loss_and_writes_a_checkpoint(family, tmp_path, lambda_j):
     out = tmp_path / "m.pt"
@@ -89,6 +90,7 @@ def test_untrained_metric_matches_numpy_reference(family):
     assert evaluate_reconstruction(model, family, []) == {"n": 0}
 
 
+@pytest.mark.slow
 def test_same_seed_same_weights_and_exact_resume(family, tmp_path):
     a = train(family, None, TINY, _tc(seed=3), progress=False, cache_dir=False).model
     b = train(family, None, TINY, _tc(seed=3), progress=False, cache_dir=False).model
@@ -145,6 +147,7 @@ def test_cli_trains_from_a_dataset_folder(family, tmp_path, capsys):
         cli_main(["--data", str(data)])  # --out missing
 
 
+@pytest.mark.slow
 def test_time_budget_stops_and_schedules_by_time(family):
     tc = TrainConfig(steps=10**6, batch_size=2, lr=1e-3, warmup=2, val_every=10**6, time_budget=2.0,
                      max_val_shapes=2)
@@ -218,6 +221,7 @@ class _Recorder:
         monkeypatch.setattr(train_mod._ReconstructionLoss, "forward", record)
 
 
+@pytest.mark.slow
 def test_several_sources_batch_by_source_and_report_per_identity(monkeypatch, tmp_path):
     ds = bent_identities(n_per=8, identities=2, held_out=1)
     rec = _Recorder(monkeypatch, ds)
@@ -256,6 +260,7 @@ def test_several_sources_batch_by_source_and_report_per_identity(monkeypatch, tm
     assert ck["data"]["n_sources"] == 2 and ck["data"]["training_groups"] == ["identity 0", "identity 1"]
 
 
+@pytest.mark.slow
 def test_several_sources_resume_exactly(tmp_path):
     ds = bent_identities(n_per=8, identities=2, held_out=0)
     tc = _tc(steps=10, batch_size=3, seed=4)
@@ -275,6 +280,7 @@ def test_validation_spreads_over_identities():
     assert spread(range(3), ident, 8) == [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_remeshed_sources_and_scan_like_encodings(monkeypatch, tmp_path):
     from pandas_nb.augment import Triangulation
 

@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_torchrun_two_cpu_processes_several_sources(tmp_path):
     ds = bent_identities(n_per=8, identities=2, held_out=1, out=tmp_path / "data")
@@ -48,6 +49,7 @@ def test_torchrun_two_cpu_processes_several_sources(tmp_path):
     assert float((init.h.out.weight - ddp.h.out.weight).detach().abs().max()) > 0
 
 
+@pytest.mark.slow
 def test_torchrun_plateau_schedule_decides_on_rank_zero_for_both(tmp_path):
     """Under DDP the plateau decisions (drops, stop) are rank 0's and reach the other process: both
     stop at the same step and end with the same weights."""
