@@ -189,10 +189,13 @@ def test_lesson06(hand, shipped, fist):
     assert gap < 1e-4
     assert graded(checks.clock_gap, gap, learned, soft) and not graded(checks.clock_gap, 0.1, learned, soft)
     ds = load_dataset(data_synth.make_dataset("hand", n=40, seed=1, out=tempfile.mkdtemp(), progress=False))
-    err = lesson06.error_without_wrist(shipped, ds, hand, 1)
-    assert err["wrist at rest"] < err["as is"]
-    assert graded(checks.error_without_wrist, err["wrist at rest"], shipped, ds, hand)
-    assert not graded(checks.error_without_wrist, err["as is"], shipped, ds, hand)
+    err = lesson06.jacobian_without_wrist(ds, hand, 1)
+    assert err["wrist at rest"] < 0.5 * err["as is"]
+    assert graded(checks.jacobian_without_wrist, err["wrist at rest"], ds, hand)
+    assert not graded(checks.jacobian_without_wrist, err["as is"], ds, hand)
+    assert not graded(checks.jacobian_without_wrist, lesson06.error_without_wrist(shipped, ds, hand, 1)["wrist at rest"], ds, hand)
+    _, hint = checks.jacobian_without_wrist.grade(0.5, ds, hand)       # a wrong try gets a hint, not the answer
+    assert f"{err['wrist at rest']:.2f}" not in hint and f"{err['wrist at rest']:.3f}" not in hint
     E, edge_faces = interior_edges(F)
     binary = masks.geodesic_ball_mask(V, F, 0, 0.2, rule="max")
     change = dihedral_angle_changes(learned.frame(1.0, mask=binary), V, F)
@@ -200,9 +203,19 @@ def test_lesson06(hand, shipped, fist):
     n = lesson06.crease_faces(change, edge_faces, band)
     assert n >= 2
     assert graded(checks.crease_faces, n, change, edge_faces, band) and not graded(checks.crease_faces, n + 5, change, edge_faces, band)
+    _, hint = checks.crease_faces.grade(n + 5, change, edge_faces, band)
+    assert str(n) not in hint.replace(str(n + 5), "")
     d = masks.geodesic_distance(V, F, 0) / np.linalg.norm(np.ptp(V, axis=0))
     loc = lesson06.locality_by_radius(learned, d, F, len(V), radii=(0.1, 0.3))
     assert all(0 <= v < 1 for v in loc.values())
+    index = masks.mask_from_parts(F, hand.labels, hand.part_groups["index"], hand.part_names)
+    for M in (index, soft):
+        assert graded(checks.masked_decode, lesson06.masked_decode, learned, M)
+    ok, hint = checks.masked_decode.grade(lambda ip, M, t: ip.frame(t, mask=M) + 1.0, learned, index)
+    assert not ok and "anchor" in hint
+    ok, hint = checks.masked_decode.grade(lambda ip, M, t: ip.frame(t), learned, index)
+    assert not ok and "outside the mask" in hint
+    assert not graded(checks.masked_decode, lambda ip, M, t: ip.frame(t / 2, mask=M), learned, index)
 
 
 def test_lesson07(hand, shipped):

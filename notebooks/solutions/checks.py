@@ -293,25 +293,25 @@ def clock_gap(my_clock_gap, learned, soft_mask):
         return False, f"{got} is not a distance"
     if got < 1e-4:
         return True, f"{got:.1e}: the face's Jacobian at t = 1 under the mask is the whole shape's at t = M_j (float32 round-off)"
-    j = int(np.argmin(np.abs(soft_mask - 0.5)))
-    _, J_soft = learned.frame(1.0, mask=soft_mask, return_jacobians=True)
-    _, J_t = learned.frame(float(soft_mask[j]), mask=np.ones(len(soft_mask)), return_jacobians=True)
-    return False, (f"{got:.2e} is too large (face {j}: {np.abs(J_soft[j] - J_t[j]).max():.1e}); "
-                   "compare the same face, at t = M_j with the full mask (np.ones), not the soft one")
+    return False, (f"{got:.2e} is too large; compare the same face j in both frames, the whole-shape frame at "
+                   "t = M_j with the full mask (np.ones), not the soft one")
 
 
-@exercise(2, "put the error (% of the diagonal) of the thumb's partial pose with the wrist at rest in my_error")
-def error_without_wrist(my_error, model, ds, hand):
-    from .lesson06 import error_without_wrist as solution
+@exercise(2, "put the error (% of the diagonal) of Jacobian interpolation on the thumb's partial pose, wrist at rest, in my_error")
+def jacobian_without_wrist(my_error, ds, hand):
+    from .lesson06 import jacobian_without_wrist as solution
 
-    ref = solution(model, ds, hand, 1)["wrist at rest"]
     got = float(my_error)
-    if abs(got - ref) < 1e-3 * ref + 1e-6:
-        return True, f"{got:.2f}% of the diagonal"
-    if abs(got - ref / 100) < 1e-3 * ref / 100:
+    ref = solution(ds, hand, 1)
+    if abs(got - ref["wrist at rest"]) < 1e-3 * ref["wrist at rest"] + 1e-6:
+        return True, f"{got:.2f}% of the diagonal, against {ref['as is']:.2f}% with the target as is"
+    if abs(got - ref["wrist at rest"] / 100) < 1e-3 * ref["wrist at rest"] / 100:
         return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
-    return False, (f"{got:.3f}, expected about {ref:.3f}: the target's parameters with wrist_flex and wrist_abd "
-                   "set to 0, posed, encoded, decoded under the partial's mask at t = 1")
+    if abs(got - ref["as is"]) < 1e-3 * ref["as is"]:
+        return False, f"{got:.3f}% is the error with the target as is; set wrist_flex and wrist_abd to 0 and pose again"
+    return False, (f"{got:.3f}% is not it: pose the target's parameters with the palm's degrees of freedom at 0, "
+                   "run BaselineInterpolator('jacobian_interp', ...) under the partial's face mask at t = 1, and "
+                   "score it against the partial pose with align='centroid'")
 
 
 @exercise(3, "put the number of faces with an edge creased above half of the largest crease in my_crease_faces")
@@ -325,7 +325,38 @@ def crease_faces(my_crease_faces, change, edge_faces, band):
     every = len(np.unique(edge_faces[change > 0.5 * change.max()]))
     if got == every and every != ref:
         return False, f"{got} counts edges outside the seam band too (the knuckles fold by themselves); use band"
-    return False, f"{got}, expected {ref}: faces of the band's edges whose change exceeds half of the band's largest"
+    if got == int(strong.sum()):
+        return False, f"{got} counts edges; count the distinct faces that those edges belong to (np.unique of edge_faces)"
+    return False, (f"{got} is not it: keep the band's edges whose change exceeds half of the band's largest, "
+                   "then count the distinct faces on them")
+
+
+@exercise(5, "put your function (learned, mask, t) -> vertices in my_masked_decode")
+def masked_decode(my_masked_decode, learned, mask):
+    from pandas_nb.mesh import bounding_box_diagonal
+    from pandas_nb.metrics import locality
+    from pandas_nb.poisson import untouched_vertices
+
+    t = 0.7
+    ref = learned.frame(t, mask=mask)
+    got = np.asarray(my_masked_decode(learned, mask, t), dtype=np.float64)
+    if got.shape != ref.shape:
+        return False, f"shape {got.shape}: return the (n, 3) vertices of the frame"
+    diag = bounding_box_diagonal(ref)
+    gap = np.abs(got - ref).max() / diag
+    if gap < 1e-5:
+        return True, f"largest distance to Interpolator.frame at t = {t}: {gap:.1e} of the diagonal"
+    shift = np.abs((got - got.mean(0)) - (ref - ref.mean(0))).max() / diag
+    if shift < 1e-5:
+        return False, ("the shape is right but it sits elsewhere: the vertices that no face with a non-zero code "
+                       "touches keep their source mean (untouched_vertices, the solver's anchor=)")
+    S = learned.ctx_S.V
+    inside = ~untouched_vertices(learned.ctx_S.F, np.asarray(mask) > 0, len(S))
+    if np.any(~inside) and locality(got, S, inside) > 2 * locality(ref, S, inside) + 1e-3:
+        return False, ("the shape moves outside the mask: there the Jacobian must be exactly I, so subtract "
+                       "h(u, 0) and set J_j = I where the code is zero")
+    return False, (f"largest distance {gap:.1e} of the diagonal: face j's code is t * M_j * z, and "
+                   "J_j = I + h(u_j, t M_j z) - h(u_j, 0) before the Poisson solve")
 
 
 # ------------------------------------------------------------------ 07 pose mixing and statistics

@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
+import torch
+
 from pandas_nb import interpolate, masks, metrics
+from pandas_nb.baselines import BaselineInterpolator
 from pandas_nb.poisson import untouched_vertices
 
 
@@ -40,6 +43,26 @@ def error_without_wrist(model, ds, hand, k: int = 1) -> dict:
     return out
 
 
+def jacobian_without_wrist(ds, hand, k: int = 1) -> dict:
+    """Exercise 2: the oracle baseline, Jacobian interpolation under partial pose ``k``'s mask, against
+    the partial pose, with the target as it is and with its wrist at rest (% of the diagonal,
+    centroids aligned).
+
+    The baseline takes each masked face's Jacobian from the target itself; with the wrist flexed
+    those Jacobians carry the wrist's turn, so it pays for the same difference between the full
+    target and the partial pose as PaNDaS does (the table of section 3).
+    """
+    item = ds.partials[k]
+    i = item["pose_index"]
+    M = masks.vertex_to_face_mask(ds.F, item["mask"])
+    calm = hand.pose(np.where(hand.dof_mask("palm"), 0.0, ds.params[i]))
+    out = {}
+    for name, T in (("as is", ds.V[i]), ("wrist at rest", calm)):
+        X = BaselineInterpolator("jacobian_interp", ds.source, T, ds.F, mask=M).frame(1.0)
+        out[name] = 100 * metrics.rms_over_diag(X, item["V"], align="centroid")
+    return out
+
+
 def crease_faces(change, edge_faces, band) -> int:
     """Exercise 3: faces that share an edge of the seam band whose crease exceeds half of the band's
     largest one.
@@ -67,3 +90,23 @@ def locality_by_radius(learned, d, F, n_vertices: int, radii=(0.1, 0.15, 0.2, 0.
         inside = ~untouched_vertices(F, M > 0, n_vertices)
         out[float(r)] = metrics.locality(X, learned.ctx_S.V, inside)
     return out
+
+
+def masked_decode(learned, mask, t: float) -> np.ndarray:
+    """Exercise 5: the masked frame at time ``t``, built from the interpolator's parts.
+
+    Face j gets the code ``t M_j z``; the generator gives ``J_j = I + h(u_j, t M_j z) - h(u_j, 0)``
+    (``h.raw`` is ``h`` without the identity and the subtraction), which is exactly ``I`` where the
+    code is zero; the Poisson solve of the source turns the Jacobians into vertices, with the
+    vertices that no face with a non-zero code touches keeping their source mean (``anchor``).
+    """
+    h = learned.model.h
+    M = torch.as_tensor(np.asarray(mask, dtype=np.float64), dtype=learned.z.dtype)
+    with torch.no_grad():
+        Z = float(t) * M[:, None] * learned.z[None, :]                  # (m, r) per-face codes
+        A = (h.raw(learned.u, Z) - h.reference(learned.u)).numpy().astype(np.float64)   # (m, 9)
+    J = np.eye(3) + A.reshape(-1, 3, 3)
+    zero = (Z == 0).all(dim=1).numpy()
+    J[zero] = np.eye(3)                                                  # exactly I off the mask
+    anchor = untouched_vertices(learned.ctx_S.F, ~zero, learned.n_vertices)
+    return learned.ctx_S.solver.solve(J, anchor=anchor)
