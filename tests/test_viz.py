@@ -499,6 +499,13 @@ def test_plot_lines_and_bars_draw_and_check_input():
                                           log=True)))
     for im in (bars, grouped):
         assert 0.01 < (np.abs(im[..., :3] - 1.0).sum(-1) > 0.1).mean() < 0.6
+    # legend="outside": the legend goes to the right of the axes, so the last columns hold its text
+    # and patches (some ink) but no bar (much less ink than the bars there with the legend inside)
+    many = {g: {f"method {k}": 1.0 + k for k in range(6)} for g in ("a", "b")}
+    inside, outside = (imread(io.BytesIO(plot_bars(many, legend=where))) for where in ("best", "outside"))
+    assert inside.shape == outside.shape
+    right = lambda im: (np.abs(im[:, -im.shape[1] // 6:, :3] - 1.0).sum(-1) > 0.1).mean()  # noqa: E731
+    assert 0.005 < right(outside) < 0.5 * right(inside)
     with pytest.raises(ValueError, match="one length"):
         plot_lines({"a": (x, x[:-1])})
     with pytest.raises(ValueError, match="at least one"):

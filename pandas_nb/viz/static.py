@@ -400,7 +400,7 @@ def plot_lines(series, *, xlabel=None, ylabel=None, title=None, logx=False, logy
     return _png(fig, dpi)
 
 
-def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=(5.0, 3.2), dpi=100):
+def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=(5.0, 3.2), dpi=100, legend="best"):
     """PNG bytes of a bar chart, each bar labelled with its value.
 
     Args:
@@ -409,6 +409,8 @@ def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=
         ylabel, title: axis label and the panel's title.
         log: logarithmic value axis.
         fmt: format of the number written on each bar.
+        legend: where the legend of grouped bars goes: a matplotlib ``loc`` inside the axes
+            (default ``"best"``), or ``"outside"``, to the right of the axes, so that it covers no bar.
     """
     from matplotlib.figure import Figure
 
@@ -434,7 +436,10 @@ def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=
         ax.bar_label(bars, labels=[fmt.format(v) for v in data[:, i]], fontsize=7, padding=1)
     if grouped:
         ax.set_xticks(x, list(groups))
-        ax.legend(fontsize=8)
+        if legend == "outside":
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=8, loc=legend)
     else:
         ax.set_xticks(np.arange(len(labels)), labels, fontsize=8)
     if log:
