@@ -60,4 +60,4 @@ def fist_paths(model, frames: int = 9) -> dict:
     paths = {"pandas": Interpolator(model, (S, F), (truth[-1], F)).frames(ts),
              "jacobian_interp": np.stack([JacobianInterpolation(S, truth[-1], F)(t) for t in ts]),
              "linear": np.stack([linear_interpolation(S, truth[-1])(t) for t in ts])}
-    return {name: [rms_over_diag(X, T) for X, T in zip(P, truth)] for name, P in paths.items()}
+    return {name: [rms_over_diag(X, T, align="centroid") for X, T in zip(P, truth)] for name, P in paths.items()}
