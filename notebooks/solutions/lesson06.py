@@ -26,8 +26,9 @@ def clock_gap(learned, soft_mask) -> float:
 
 
 def error_without_wrist(model, ds, hand, k: int = 1) -> dict:
-    """Exercise 2: the masked decode of partial pose ``k`` against the partial pose, with the target
-    as it is and with its wrist at rest (% of the diagonal, centroids aligned).
+    """PaNDaS's masked decode of partial pose ``k`` against the partial pose, with the target as it
+    is and with its wrist at rest (% of the diagonal, centroids aligned): section 3's table, which
+    exercise 2 repeats for the Jacobian-interpolation oracle.
 
     With the wrist at rest the target's region has exactly the partial pose's joint angles, so what
     remains is the model's own error (reconstruction of the region, and the seam).
