@@ -73,6 +73,7 @@ def test_pointnet_code_ignores_face_order_and_takes_any_connectivity():
     assert X.shape == (len(V), 3)
 
 
+@pytest.mark.slow
 def test_trains_with_the_pandas_loop_and_round_trips_through_a_checkpoint(tmp_path):
     from pandas_nb.train import train
 

@@ -184,6 +184,7 @@ def test_eigenbasis_is_an_m_orthonormal_generalised_eigenbasis(name):
     assert n_zero == connected_components(F, len(V))[0]
 
 
+@pytest.mark.slow
 def test_shift_invert_path_matches_dense_solve():
     V, F = ellipsoid(4)  # 2562 vertices: shift-invert path
     eb = compute_eigenbasis(V, F, 10)
