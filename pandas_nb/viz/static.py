@@ -400,17 +400,21 @@ def plot_lines(series, *, xlabel=None, ylabel=None, title=None, logx=False, logy
     return _png(fig, dpi)
 
 
-def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=(5.0, 3.2), dpi=100, legend="best"):
+def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=(5.0, 3.2), dpi=100, legend="best",
+              label_rotation: float = 0.0):
     """PNG bytes of a bar chart, each bar labelled with its value.
 
     Args:
         values: dict label -> number (one bar each), or dict group -> (dict label -> number) for
-            grouped bars (every group with the same labels, one colour per label).
+            grouped bars (every group with the same labels, one colour per label). Negative values
+            are drawn below a zero line, never clipped.
         ylabel, title: axis label and the panel's title.
         log: logarithmic value axis.
         fmt: format of the number written on each bar.
         legend: where the legend of grouped bars goes: a matplotlib ``loc`` inside the axes
             (default ``"best"``), or ``"outside"``, to the right of the axes, so that it covers no bar.
+        label_rotation: angle (degrees) of the category labels on the x axis; use 45 or 90 when
+            many long labels would overlap.
     """
     from matplotlib.figure import Figure
 
@@ -434,14 +438,18 @@ def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=
         pos = x + (i - (len(labels) - 1) / 2) * width if grouped else np.array([i])
         bars = ax.bar(pos, data[:, i], width=width, label=name if grouped else None, color=f"C{i}")
         ax.bar_label(bars, labels=[fmt.format(v) for v in data[:, i]], fontsize=7, padding=1)
+    tick = dict(rotation=label_rotation, ha="right" if label_rotation else "center",
+                rotation_mode="anchor" if label_rotation else "default")
     if grouped:
-        ax.set_xticks(x, list(groups))
+        ax.set_xticks(x, list(groups), **tick)
         if legend == "outside":
             ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         else:
             ax.legend(fontsize=8, loc=legend)
     else:
-        ax.set_xticks(np.arange(len(labels)), labels, fontsize=8)
+        ax.set_xticks(np.arange(len(labels)), labels, fontsize=8, **tick)
+    if (data < 0).any():
+        ax.axhline(0.0, color="black", linewidth=0.8)
     if log:
         ax.set_yscale("log")
     ax.set_ylabel(ylabel or "")
