@@ -236,13 +236,18 @@ def test_lesson07(hand, shipped):
     assert out["normalized"] > out["sum"]
     assert graded(checks.normalized_mix, out["normalized"], shipped, hand, T_A, T_B, regions, exact)
     assert not graded(checks.normalized_mix, out["sum"], shipped, hand, T_A, T_B, regions, exact)
+    assert f"{out['normalized']:.3f}" not in checks.normalized_mix.grade(1.0, shipped, hand, T_A, T_B, regions, exact)[1]
     rng = np.random.default_rng(0)
     poses = data_synth.sample_poses(hand, 40, rng)
     j = hand.dof_names.index("wrist_flex")
-    predicted = poses + 0.05 * rng.normal(size=poses.shape)
-    r2 = lesson07.probe_r2(predicted, poses, hand)
-    assert r2 == pytest.approx(1 - 0.05 ** 2 / poses[:, j].var(), abs=0.05)
-    assert graded(checks.probe_r2, r2, predicted, poses, hand) and not graded(checks.probe_r2, 1.0, predicted, poses, hand)
+    coords3 = np.column_stack([poses[:, j], rng.normal(size=(40, 2))])          # direction 0 is wrist_flex
+    new_poses = data_synth.sample_poses(hand, 30, rng)
+    new3 = np.column_stack([new_poses[:, j] + 0.05 * rng.normal(size=30), rng.normal(size=(30, 2))])
+    r2 = lesson07.probe_r2(coords3, poses, new3, new_poses, hand)
+    assert r2 == pytest.approx(1 - 0.05 ** 2 / new_poses[:, j].var(), abs=0.1)
+    assert graded(checks.probe_r2, r2, coords3, poses, new3, new_poses, hand)
+    assert not graded(checks.probe_r2, 1.0, coords3, poses, new3, new_poses, hand)
+    assert f"{r2:.3f}" not in checks.probe_r2.grade(0.5, coords3, poses, new3, new_poses, hand)[1]
     k = hand.dof_names.index("thumb_cmc_abd")
     coords = rng.normal(size=(40, 8))
     coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb

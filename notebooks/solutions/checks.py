@@ -368,27 +368,37 @@ def normalized_mix(my_normalized_error, model, hand, T_A, T_B, regions, exact):
     from pandas_nb.mesh import bounding_box_diagonal
     from pandas_nb.metrics import rms_over_diag
 
-    X = interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=True)
-    ref = 100 * rms_over_diag(X, exact, diag=bounding_box_diagonal(hand.V))
+    diag = bounding_box_diagonal(hand.V)
+    mixes = {norm: interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=norm)
+             for norm in (False, True)}
+    ref = 100 * rms_over_diag(mixes[True], exact, align="centroid", diag=diag)
     got = float(my_normalized_error)
     if abs(got - ref) < 1e-3 * ref:
         return True, f"{got:.2f}% of the diagonal: each region got half of its target's code"
     if abs(got - ref / 100) < 1e-3 * ref / 100:
         return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
-    return False, f"{got:.3f}, expected about {ref:.3f}: mix_poses(..., normalize=True) against the exact mix"
+    if abs(got - 100 * rms_over_diag(mixes[False], exact, align="centroid", diag=diag)) < 1e-3 * ref:
+        return False, "that is the plain sum of section 1; pass normalize=True to mix_poses"
+    if abs(got - 100 * rms_over_diag(mixes[True], exact, diag=diag)) < 1e-3 * ref:
+        return False, "match the vertex means first (align='centroid'), the notebook's convention"
+    return False, "not it: mix_poses(..., normalize=True), then rms_over_diag against the exact mix, align='centroid', in %"
 
 
-@exercise(2, "put the R^2 of wrist_flex on the new poses in my_r2")
-def probe_r2(my_r2, predicted, new, hand):
+@exercise(2, "put the R^2 of wrist_flex on the new poses, probe on the first three directions, in my_r2")
+def probe_r2(my_r2, coords, poses, new_coords, new, hand, n: int = 3):
     j = hand.dof_names.index("wrist_flex")
+    A = np.column_stack([coords[:, :n], np.ones(len(coords))])
+    W = np.linalg.lstsq(A, poses, rcond=None)[0]
+    predicted = np.column_stack([new_coords[:, :n], np.ones(len(new_coords))]) @ W
     ref = 1 - np.mean((predicted[:, j] - new[:, j]) ** 2) / new[:, j].var()
     got = float(my_r2)
     if abs(got - ref) < 1e-6:
-        return True, f"R^2 = {got:.3f}"
+        return True, f"R^2 = {got:.3f} from {n} directions"
     corr2 = np.corrcoef(predicted[:, j], new[:, j])[0, 1] ** 2
     if abs(got - corr2) < 1e-6:
-        return False, f"{got:.3f} is the squared correlation; R^2 = 1 - mean squared error / variance of the truth"
-    return False, f"{got:.3f}, expected {ref:.3f}: 1 - mean((predicted - true)^2) / var(true), for wrist_flex only"
+        return False, "that is the squared correlation; R^2 = 1 - mean squared error / variance of the truth"
+    return False, (f"not it: fit the affine probe on coords[:, :{n}] and a column of ones, apply it to the new poses' "
+                   "first coordinates, then 1 - mean((predicted - true)^2) / var(true) for wrist_flex only")
 
 
 @exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")

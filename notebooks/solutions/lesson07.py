@@ -14,20 +14,24 @@ def normalized_mix(model, hand, T_A, T_B, regions, exact) -> dict:
     The masks do not overlap, so each face gets ``z_i / 2``: every region moves half-way towards its
     target (at the code's scale, which is not exactly half the motion), and the error grows a lot.
     The normalisation is meant for masks that overlap: with two full masks it gives the mean code.
-    Returns the RMS (% of the diagonal) without and with the normalisation.
+    Returns the RMS (% of the diagonal, vertex means matched) without and with the normalisation.
     """
     diag = bounding_box_diagonal(hand.V)
     out = {}
     for norm in (False, True):
         X = interpolate.mix_poses(model, (hand.V, hand.F), [(T_A, hand.F), (T_B, hand.F)], regions, normalize=norm)
-        out["normalized" if norm else "sum"] = 100 * rms_over_diag(X, exact, diag=diag)
+        out["normalized" if norm else "sum"] = 100 * rms_over_diag(X, exact, align="centroid", diag=diag)
     return out
 
 
-def probe_r2(predicted, new, hand, name: str = "wrist_flex") -> float:
-    """Exercise 2: ``R^2 = 1 - mean((predicted - true)^2) / var(true)`` of one joint angle on the
-    held-out poses (the probe was fitted on other poses, so it can be below the fit's own R^2)."""
+def probe_r2(coords, poses, new_coords, new, hand, n: int = 3, name: str = "wrist_flex") -> float:
+    """Exercise 2: fit the affine probe ``q ~ W c + b`` on the first ``n`` principal coordinates
+    only, apply it to the held-out poses and return ``R^2 = 1 - mean((predicted - true)^2) /
+    var(true)`` of one joint angle. The wrist dominates the first directions (d_1 follows
+    wrist_flex), so three of them already hold most of it."""
     j = hand.dof_names.index(name)
+    W = np.linalg.lstsq(np.column_stack([coords[:, :n], np.ones(len(coords))]), poses, rcond=None)[0]
+    predicted = np.column_stack([new_coords[:, :n], np.ones(len(new_coords))]) @ W
     return float(1 - np.mean((predicted[:, j] - new[:, j]) ** 2) / new[:, j].var())
 
 
