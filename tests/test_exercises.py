@@ -138,6 +138,10 @@ def test_lesson00(hand, shipped, fist):
     assert 0 < mix["pandas"] < 5 and mix["fist"] > 1 and mix["pinch"] > 0.5     # each target is wrong on a region
     assert graded(checks.other_mix, mix["pandas"], shipped, hand)
     assert not graded(checks.other_mix, mix["pandas"] / 100, shipped, hand)
+    # a wrong answer gets a hint, never the expected value
+    assert str(n) not in checks.identity_faces.grade(n + 7, local)[1].split(" is not it")[1]
+    assert worst not in checks.worst_part.grade("palm", X, exact, hand)[1]
+    assert f"{mix['pandas']:.3f}" not in checks.other_mix.grade(mix["pandas"] + 1.0, shipped, hand)[1]
 
 
 def test_lesson05(hand):
@@ -164,6 +168,11 @@ def test_lesson05(hand):
     lam = lesson05.lambda_raw(1e-4, 1.389)
     assert lam == pytest.approx(1.929e-4, rel=1e-3)
     assert graded(checks.lambda_raw, lam, 1e-4, 1.389) and not graded(checks.lambda_raw, 1e-4 / 1.389 ** 2, 1e-4, 1.389)
+    # a wrong answer gets a hint, never the expected value
+    for detail, value in [(checks.val_baseline.grade(100 * b, ds)[1], b), (checks.val_baseline.grade(0.5, ds)[1], b),
+                          (checks.identity_normal_term.grade(0.0, ds.source, T, ds.F)[1], term),
+                          (checks.lambda_raw.grade(1.0, 1e-4, 1.389)[1], lam)]:
+        assert not any(fmt.format(value) in detail for fmt in ("{:.3f}", "{:.5f}", "{:.3e}", "{:.2%}")), detail
 
 
 @pytest.mark.slow

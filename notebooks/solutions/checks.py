@@ -225,7 +225,7 @@ def fist_gap(my_fist_gap, mix, learned, hand):
                        "the mix the mean of the untouched ones; use align='centroid'")
     if abs(got - ref["gap"] / 100) < 1e-3 * ref["gap"] / 100:
         return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
-    return False, f"{got:.3f}, expected about {ref['gap']:.3f} (align='centroid', diag = the source's diagonal)"
+    return False, "not it: RMS between the two decodes with align='centroid', in % of the source's diagonal"
 
 
 @exercise(3, "put the (r,) code at +1.5 sigma along direction 1 in my_code")
@@ -255,7 +255,7 @@ def identity_faces(my_identity_faces, local):
         return True, f"{ref} faces: exactly those with M_j = 0 ({zero} of them), whose code is zero"
     if got == len(local.mask) - ref:
         return False, f"{got} is the number of faces that are *not* the identity"
-    return False, f"{got}, expected {ref}; compare J with np.eye(3) exactly (==), face by face"
+    return False, f"{got} is not it; compare J with np.eye(3) exactly (==), face by face, and count the faces where all 9 entries agree"
 
 
 @exercise(2, "put the name of the part farthest from the exact partial pose in my_worst_part")
@@ -267,7 +267,7 @@ def worst_part(my_worst_part, X, exact, hand):
         return True, f"{ref}: mean distance {100 * means[ref] / np.linalg.norm(np.ptp(hand.V, axis=0)):.2f}% of the diagonal"
     if my_worst_part not in means:
         return False, f"{my_worst_part!r} is not a part name; they are {list(means)}"
-    return False, f"{my_worst_part} has a mean of {means[my_worst_part]:.4f}, {ref} has {means[ref]:.4f}"
+    return False, f"{my_worst_part} has a mean of {means[my_worst_part]:.4f}; another part has a larger one"
 
 
 @exercise(3, "put the RMS (% of the diagonal) of the other mix against its exact pose in my_mix_error")
@@ -280,7 +280,7 @@ def other_mix(my_mix_error, model, hand):
         return True, f"{got:.2f}% of the diagonal"
     if abs(got - ref / 100) < 1e-3 * ref / 100:
         return False, f"{got:.4f} looks like a fraction; give it in % of the diagonal"
-    return False, f"{got:.3f}, expected about {ref:.3f}: thumb from the fist, fingers from the pinch, the rest at rest"
+    return False, "not it: thumb from the fist, fingers from the pinch, the rest at rest; RMS over all vertices, in % of the source's diagonal"
 
 
 # ------------------------------------------------------------------ 06 masked interpolation
@@ -426,8 +426,10 @@ def val_baseline(my_val_baseline, ds):
     if abs(got - ref) < 1e-6 * max(ref, 1e-12) + 1e-12:
         return True, f"{100 * ref:.2f}% of the diagonal over {len(ds.split('val'))} poses"
     if abs(got - 100 * ref) < 1e-4 * 100 * ref:
-        return False, f"{got:.3f} is in %: give the fraction ({ref:.5f})"
-    return False, f"{got:.5f}, expected {ref:.5f}: the source against each val pose, align='centroid', then the mean"
+        return False, f"{got:.3f} is in %: give the fraction, not the percentage"
+    if abs(got - float(np.mean([rms_over_diag(ds.source, ds.V[i]) for i in ds.split("val")]))) < 1e-6 * max(ref, 1e-12):
+        return False, "move the source to each target's centroid first (align='centroid')"
+    return False, "not it: the source against each val pose (ds.split('val')), rms_over_diag with align='centroid', then the mean"
 
 
 @exercise(2, "put the normal term of identity Jacobians in my_normal_term")
@@ -438,7 +440,9 @@ def identity_normal_term(my_normal_term, V_S, T, F):
     got = float(my_normal_term)
     if abs(got - ref) < 1e-9 + 1e-6 * ref:
         return True, f"{ref:.4f}: with J = I every face keeps its source normal, n_j(I) = n_j(S)"
-    return False, f"{got:.5f}, expected {ref:.5f}: the mean over faces of 1 - n_j(T) . n_j(S)"
+    if abs(got - float(np.mean((face_normals(V_S, F) * face_normals(T, F)).sum(1)))) < 1e-6:
+        return False, "that is the mean cosine; the term is the mean of 1 - cosine"
+    return False, "not it: with J = I each face keeps its source normal n_j(S); average 1 - n_j(T) . n_j(S) over the faces"
 
 
 @exercise(3, "put the normal-term weight on raw coordinates in my_lambda_raw")
@@ -449,7 +453,9 @@ def lambda_raw(my_lambda_raw, lambda_n, diag):
         return True, f"{ref:.3e} = lambda_n s^2: multiplying the loss by s^2 puts the vertex term on raw coordinates"
     if abs(got - lambda_n / diag ** 2) < 1e-9 * ref:
         return False, "that is lambda_n / s^2: the vertex term is divided by s^2, so the whole loss is multiplied by s^2"
-    return False, f"{got:.3e}, expected {ref:.3e}"
+    if abs(got - lambda_n * diag) < 1e-9 * ref:
+        return False, "s, not s^2: the vertex term is a squared length"
+    return False, "not it: write our loss times s^2 and read off the weight in front of the normal term"
 
 
 # ------------------------------------------------------------------ 08 scans and remeshed targets

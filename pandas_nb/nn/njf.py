@@ -137,7 +137,7 @@ class NJF(JacobianModel):
 
     def local_features(self, ctx: EncodingContext) -> torch.Tensor:
         """``f (m, 6)``: each face's centroid (network coordinates) and unit normal."""
-        faces = torch.as_tensor(ctx.F, device=ctx.x_in.device)
+        faces = torch.tensor(ctx.F, device=ctx.x_in.device)          # a copy: ctx.F may be a read-only array
         centroids = ctx.x_in[faces].mean(dim=1)
         return torch.cat([centroids, ctx.face_normals.to(ctx.x_in.dtype)], dim=-1)
 
