@@ -61,6 +61,9 @@ class CourseSizes:
         identities: sources (identities) of the several-identity dataset of ``05``.
         identity_poses: shapes of that dataset (rest poses included).
         identity_steps: optimiser steps of the several-identity run of ``05``.
+        student_steps: the step cap of the plateau-schedule run of ``05`` that trains a working model.
+        student_goal: the validation RMS / diagonal (a fraction) that run must reach; the short runs
+            only check that the cell runs, so their goal is 1.
     """
 
     player_steps: int
@@ -71,9 +74,15 @@ class CourseSizes:
     identities: int
     identity_poses: int
     identity_steps: int
+    student_steps: int = 1200
+    student_goal: float = 0.03
 
     def __post_init__(self):
+        if not 0 < self.student_goal <= 1:
+            raise ValueError(f"CourseSizes.student_goal must be in (0, 1], got {self.student_goal!r}")
         for f in dataclasses.fields(self):
+            if f.name == "student_goal":
+                continue
             v = getattr(self, f.name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"CourseSizes.{f.name} must be a positive integer, got {v!r}")
@@ -90,7 +99,7 @@ FULL = CourseSizes(player_steps=21, code_poses=240, probe_poses=60, train_poses=
 
 #: the short-run sizes of ``PANDAS_NB_FAST=1``: every cell runs, the numbers mean little
 SHORT = CourseSizes(player_steps=5, code_poses=24, probe_poses=8, train_poses=24, train_steps=6,
-                    identities=2, identity_poses=12, identity_steps=6)
+                    identities=2, identity_poses=12, identity_steps=6, student_steps=12, student_goal=1.0)
 
 
 def course_sizes(fast: bool | None = None) -> CourseSizes:

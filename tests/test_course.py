@@ -19,6 +19,9 @@ def test_switch_reads_the_environment(monkeypatch):
 
 def test_short_runs_are_smaller_in_every_size():
     for f in dataclasses.fields(CourseSizes):
+        if f.name == "student_goal":                 # a bound, not a size: the short runs' is looser
+            assert 0 < FULL.student_goal <= SHORT.student_goal <= 1
+            continue
         assert 1 <= getattr(SHORT, f.name) <= getattr(FULL, f.name), f.name
     assert SHORT.train_steps * 10 <= FULL.train_steps and SHORT.code_poses * 5 <= FULL.code_poses
 

@@ -175,6 +175,17 @@ def test_lesson05(hand):
         assert not any(fmt.format(value) in detail for fmt in ("{:.3f}", "{:.5f}", "{:.3e}", "{:.2%}")), detail
 
 
+def test_lesson05_overfit_returns_both_errors():
+    import tempfile
+
+    from pandas_nb.config import PaNDaSConfig, TrainConfig
+    from pandas_nb.dataset import load_dataset
+
+    ds = load_dataset(data_synth.make_dataset("hand", n=12, seed=0, out=tempfile.mkdtemp(), progress=False))
+    out = lesson05.overfit(ds, PaNDaSConfig.preset("tiny"), TrainConfig(steps=4, val_every=2, seed=0), n=6)
+    assert set(out) == {"train", "new poses"} and all(0 < v < 1 for v in out.values())
+
+
 @pytest.mark.slow
 def test_lesson05_louder_normal_term_lowers_the_normal_term():
     from pandas_nb.config import PaNDaSConfig, TrainConfig
@@ -262,6 +273,11 @@ def test_lesson07(hand, shipped):
     coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb
     assert lesson07.thumb_direction(coords, poses, hand) == 5
     assert graded(checks.thumb_direction, 5, coords, poses, hand) and not graded(checks.thumb_direction, 6, coords, poses, hand)
+    from pandas_nb import interpolate
+
+    mixed = interpolate.mix_poses(shipped, (V, F), [(T_A, F), (T_B, F)], regions)
+    gap = lesson07.mix_by_hand(shipped, hand, T_A, T_B, regions, mixed)
+    assert graded(checks.mix_by_hand, gap) and not graded(checks.mix_by_hand, 0.01)
     errs = lesson07.code_space_interpolation(shipped, hand, q_A, q_B, ts=(0.0, 0.5, 1.0))
     assert max(errs.values()) < 10.0
 

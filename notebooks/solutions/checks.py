@@ -414,6 +414,17 @@ def thumb_direction(my_direction, coords, poses, hand):
     return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"
 
 
+@exercise(5, "put the largest distance between your decode and mixed in my_mix_gap")
+def mix_by_hand(my_mix_gap):
+    got = float(my_mix_gap)
+    if not np.isfinite(got) or got < 0:
+        return False, f"{got} is not a distance"
+    if got < 1e-6:
+        return True, f"{got:.1e}: your per-face code is the one mix_poses decodes (z_j = sum_i M_ij z_i)"
+    return False, (f"{got:.2e} is too large: Z must be (m, r), the masks transposed times the stacked codes, "
+                   "and the codes are z(T_i) - z(S) as encode returns them (no normalisation)")
+
+
 # ------------------------------------------------------------------ 05 training
 
 

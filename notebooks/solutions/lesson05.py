@@ -41,3 +41,26 @@ def louder_normal_term(ds, config, settings, factor: float = 100.0, train=None) 
         r = run(ds, model_config=dataclasses.replace(config, lambda_n=lam), train_config=settings, progress=False)
         out[name] = {"normal": float(np.mean(r.curves["normal"][-10:])), "val_rms": r.metrics["val"]["rms_over_diag_mean"]}
     return out
+
+
+def overfit(ds, model_config, train_config, n: int = 12, seed: int = 3) -> dict:
+    """Exercise 5: train ``train_config`` on a dataset of ``n`` hand shapes and score the model on its
+    own training poses and on the validation poses of ``ds`` (the same hand, other poses).
+
+    With a dozen poses the model can fit each of them, and the training error falls well below the
+    error on new poses: the gap between the two is overfitting. More (or more varied) training
+    shapes close it; an earlier stop (the plateau rule keeps the best validation) limits it.
+    Returns the mean RMS / diagonal on both.
+    """
+    import tempfile
+
+    import data_synth
+    from pandas_nb.dataset import load_dataset
+    from pandas_nb.evaluate import evaluate_reconstruction
+    from pandas_nb.train import train
+
+    few = load_dataset(data_synth.make_dataset("hand", n=n, seed=seed, out=tempfile.mkdtemp(), progress=False))
+    run = train(few, model_config=model_config, train_config=train_config, progress=False)
+    on_train = [k for k in few.split("train") if k != few.source_index]
+    return {"train": evaluate_reconstruction(run.model, few, on_train)["rms_over_diag_mean"],
+            "new poses": evaluate_reconstruction(run.model, ds, list(ds.split("val"))[:40])["rms_over_diag_mean"]}

@@ -58,3 +58,13 @@ def code_space_interpolation(model, hand, q_A, q_B, ts=(0.0, 0.25, 0.5, 0.75, 1.
     diag = bounding_box_diagonal(V)
     return {float(t): 100 * rms_over_diag(decoder.decode((1 - t) * z_A + t * z_B), hand.pose((1 - t) * q_A + t * q_B),
                                           align="centroid", diag=diag) for t in ts}
+
+
+def mix_by_hand(model, hand, T_A, T_B, regions, mixed) -> float:
+    """Exercise 5: the per-face code ``Z = M^T [z_A; z_B]`` built with numpy and decoded on the source;
+    returns the largest vertex distance to ``mix_poses``'s result (round-off: it is the same decode)."""
+    V, F = hand.V, hand.F
+    codes = interpolate.encode(model, (V, F), np.stack([T_A, T_B]))           # (2, r): z(T_i) - z(S)
+    Z = np.asarray(regions, dtype=np.float64).T @ np.asarray(codes, dtype=np.float64)   # (m, r)
+    X = interpolate.Interpolator(model, (V, F), code=Z).frame(1.0)
+    return float(np.linalg.norm(X - mixed, axis=1).max())
