@@ -29,6 +29,7 @@ CHECK = re.compile(r"#\s*exercise\s+(\d+)\b", re.IGNORECASE)
 SOLVES = re.compile(r"^Exercises?\s+([\d,\sand]+)", re.IGNORECASE)
 MODULE = re.compile(r"^Solutions:\s*`([^`]+\.py)`\.?\s*$")
 WRITTEN = re.compile(r"^#{1,6}\s+.*?\bExercise\s+(\d+)\b", re.IGNORECASE)
+MD_HEADING = re.compile(r"^(#{1,6})\s+(.*)$")
 
 
 @dataclass
@@ -185,17 +186,24 @@ def _uses(node, named, seen=None):
 
 def written_answers(folder: Path, stem: str) -> dict:
     """Markdown answers in ``folder/<stem>*.md``: exercise number -> text, and None -> the text that
-    is under no exercise heading (files in name order)."""
+    is under no exercise heading (files in name order). The file's title (a level-1 heading) is
+    left out and any other heading becomes a bold line: the answers go inside a ``<details>`` fold,
+    where a heading would open a section of the page and break the fold."""
     out = {}
+    end = object()
     for path in sorted(folder.glob(f"{stem}*.md")):
         key, rows = None, []
-        for row in path.read_text(encoding="utf-8").split("\n") + ["# end"]:
-            m = WRITTEN.match(row)
-            if m or row == "# end":
+        for row in path.read_text(encoding="utf-8").split("\n") + [end]:
+            m = None if row is end else WRITTEN.match(row)
+            if m or row is end:
                 text = "\n".join(rows).strip()
                 if text:
                     out[key] = (out[key] + "\n\n" + text) if key in out else text
                 key, rows = (int(m.group(1)) if m else None), []
+            elif MD_HEADING.match(row):
+                level, title = MD_HEADING.match(row).groups()
+                if len(level) > 1:
+                    rows.append(f"**{title.strip()}**")
             else:
                 rows.append(row)
     return out

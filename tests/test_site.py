@@ -115,7 +115,8 @@ def test_exercise_section_splits_items_checks_and_module():
 
 
 def test_exercises_page_folds_solutions_with_their_helpers_and_written_answers(tmp_path):
-    repo = _repo(tmp_path, written="Intro of the answers.\n\n## Exercise 2\n\nBecause of $x$.\n")
+    repo = _repo(tmp_path, written="# Lesson 99: written answers\n\nIntro of the answers.\n\n## Exercise 2\n\n"
+                                   "### In short\n\nBecause of $x$.\n")
     md, exs = exercises.page({"cells": LESSON}, "99_bend", repo, "../notebooks/99_bend.ipynb")
     assert md.startswith("# Exercises of lesson 99: Bend a hand")
     assert "[lesson 99](../notebooks/99_bend.ipynb)" in md
@@ -126,7 +127,11 @@ def test_exercises_page_folds_solutions_with_their_helpers_and_written_answers(t
     assert sol.index("SCALE = 2.0") < sol.index("def _helper") < sol.index("def add")   # helpers first
     assert "unrelated" not in md and "import numpy as np" in md and "__future__" not in md
     assert "Because of $x$." in md[second:] and "Intro of the answers." in md[:first]
-    assert exs[0].solutions and exs[1].written == ["Because of $x$."]
+    assert exs[0].solutions and exs[1].written == ["**In short**\n\nBecause of $x$."]
+    # inside a fold no line may be a heading: it would open a section and break the <details>
+    assert "Lesson 99: written answers" not in md
+    for fold in md.split("<details")[1:]:
+        assert not any(row.startswith("#") for row in fold.split("</details>")[0].splitlines()), fold
 
 
 def test_exercises_page_refuses_solutions_of_exercises_that_do_not_exist(tmp_path):
@@ -605,9 +610,12 @@ def test_site_page_in_the_browser(built_site, served, site_browser, page_name):
         if page_name.startswith("exercises/"):
             folds = page.locator("details.pandas-nb-solution")
             assert folds.count() > 0 and folds.first.locator("summary").inner_text() == "show solution"
-            assert not folds.first.locator("pre").first.is_visible(), "a solution shows before its toggle is opened"
+            # a fold holds code, a written answer, or both: its first element after the summary
+            body = folds.first.locator("xpath=./*[not(self::summary)]").first
+            assert body.count() == 1, "a solution fold with nothing in it"
+            assert not body.is_visible(), "a solution shows before its toggle is opened"
             folds.first.locator("summary").click()
-            assert folds.first.locator("pre").first.is_visible()
+            assert body.is_visible(), "a solution stays hidden after its toggle is opened"
         measured = _check_widgets(page, counts, stem)
         if page_name == SCREENSHOT_PAGE:
             view = page.locator("div.jupyter-widget.jupyter-threejs").first
