@@ -43,7 +43,7 @@ from ..viz import MaskEditor, PoseMixer
 from ..viz.mask import mask_colors
 from ..viz.viewer import Viewer, make_camera
 
-__all__ = ["DemoApp", "DemoModel", "close_tree", "output_path", "read_mask_upload"]
+__all__ = ["DemoApp", "DemoModel", "close_tree", "output_path", "preload", "read_mask_upload"]
 
 #: RGB of the target view (plain numbers: a colour name would import matplotlib on the first view)
 TARGET_RGB = (0.79, 0.72, 0.61)
@@ -152,6 +152,27 @@ def _percent(x):
 
 
 # ----------------------------------------------------------------------------- the app
+#: models loaded once before the kernels are forked (:func:`preload`): (name, gallery_dir) -> DemoModel
+_PRELOADED = {}
+
+
+def preload(models=None, gallery_dir=None):
+    """Load the :class:`DemoModel` of each model, with the codes of all its gallery targets, for every
+    :class:`DemoApp` of this process and of the processes forked from it (the demo's model server,
+    :mod:`pandas_nb.demo.forkserver`). Also decodes one frame, so that what the first decode sets up
+    is shared too. Returns the model names."""
+    names = check_demo_models(models, gallery_dir)
+    for name in names:
+        if (name, gallery_dir) in _PRELOADED:
+            continue
+        st = DemoModel(name, gallery_dir)
+        for target in st.gallery.target_names:
+            st.code(target)
+        st.interpolator.decode(0.5 * st.code(st.gallery.target_names[0]))
+        _PRELOADED[(name, gallery_dir)] = st
+    return names
+
+
 class DemoModel:
     """One shipped model as the demo uses it: its gallery, its network, an interpolator on the
     gallery's source and the target codes encoded so far. The only place the demo loads a
@@ -276,7 +297,8 @@ class DemoApp:
         if name not in self.models:
             raise ValueError(f"unknown model {name!r}; this demo shows {self.models}")
         if name not in self._states:
-            self._states[name] = DemoModel(name, self.gallery_dir)
+            shared = _PRELOADED.get((name, self.gallery_dir))
+            self._states[name] = shared if shared is not None else DemoModel(name, self.gallery_dir)
         return self._states[name]
 
     def select_model(self, name):

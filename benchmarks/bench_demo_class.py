@@ -1,0 +1,354 @@
+"""A class at once: N students open the classroom demo together; time to a working page, server memory.
+
+Starts the demo the way the README's teacher section says (``bash scripts/demo.sh --network
+--class-size C``, with a token, this interpreter as ``PANDAS_NB_PYTHON``), waits until its C
+kernels are ready (the teacher starts the server before the students arrive; that time is
+reported), then opens N light clients at the same moment. Each client
+
+1. GETs the page (``/?token=...``) and reads it to the end;
+2. if it is the waiting page (``id="pandas-nb-waiting"``), counts as *waiting* and stops there;
+3. otherwise opens the page's kernel websocket, asks the widget manager's control comm for every
+   widget's state (``request_states``, what the browser's widget manager does) and stops when the
+   reply has arrived with the four 3D views (four pythreejs ``RendererModel`` states): a *working*
+   page, its widget state received and its views ready to draw.
+
+It reports each student's seconds from the start of the GET to a working page (median and max) or
+to the waiting page, and the server's peak memory while the clients ran and after its kernels were
+ready: the sum of the resident sizes (RSS) of the server's process tree, and the sum of their
+proportional set sizes (PSS, from ``/proc/PID/smaps_rollup``, which splits each shared page between
+the processes that share it: the memory the tree really holds). Forked kernels share most of their
+pages, so their RSS sum counts the shared part once per kernel.
+
+``--browsers K`` instead opens K pages in headless Chromium at once and times them to four drawn
+3D views (screenshots in ``artifacts/demo_class/``)::
+
+    python benchmarks/bench_demo_class.py --students 30 [--class-size 30] [--kernels fork|plain] [--json OUT]
+    python benchmarks/bench_demo_class.py --browsers 3 --class-size 4
+
+The machine's load average is printed: other work on the cores slows everything.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import html
+import json
+import os
+import secrets
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+VIEWS = ("mask", "interp", "target", "mix")
+
+
+def _browser_fixtures():
+    """The tests' browser plumbing (``tests/_browser_fixtures.py``), loaded from its file."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_browser_fixtures", REPO / "tests" / "_browser_fixtures.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# ----------------------------------------------------------------------------- memory
+def _rollup(pid):
+    """{'Rss': kB, 'Pss': kB} of one process (empty when it is gone)."""
+    out = {}
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                key, _, rest = line.partition(":")
+                if key in ("Rss", "Pss"):
+                    out[key] = int(rest.split()[0])
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        pass
+    return out
+
+
+def tree_memory(pid):
+    """(processes, RSS bytes, PSS bytes) summed over process ``pid`` and its descendants."""
+    import psutil
+
+    try:
+        root = psutil.Process(pid)
+        procs = [root] + root.children(recursive=True)
+    except psutil.NoSuchProcess:
+        return 0, 0, 0
+    rss = pss = 0
+    for p in procs:
+        r = _rollup(p.pid)
+        rss += r.get("Rss", 0)
+        pss += r.get("Pss", 0)
+    return len(procs), rss * 1024, pss * 1024
+
+
+class MemorySampler(threading.Thread):
+    """Samples :func:`tree_memory` every ``every`` seconds; keeps the peaks."""
+
+    def __init__(self, pid, every=0.25):
+        super().__init__(daemon=True)
+        self.pid, self.every = pid, every
+        self.peak = {"procs": 0, "rss": 0, "pss": 0}
+        self._halt = threading.Event()
+
+    def run(self):
+        while not self._halt.is_set():
+            n, rss, pss = tree_memory(self.pid)
+            self.peak = {"procs": max(self.peak["procs"], n), "rss": max(self.peak["rss"], rss),
+                         "pss": max(self.peak["pss"], pss)}
+            self._halt.wait(self.every)
+
+    def stop(self):
+        self._halt.set()
+        self.join()
+        return self.peak
+
+
+# ----------------------------------------------------------------------------- the server
+def start_server(home, class_size, kernels, port, token, models=None):
+    """``bash scripts/demo.sh --network`` as the README says; returns the process."""
+    bf = _browser_fixtures()
+    env = bf.jupyter_env(Path(home) / "jupyter")
+    env["PANDAS_NB_PYTHON"] = sys.executable
+    env.setdefault("OMP_NUM_THREADS", "1")
+    cmd = ["bash", str(REPO / "scripts" / "demo.sh"), "--network", "--token", token, "--no-browser", "--port",
+           str(port), "--class-size", str(class_size), "--kernels", kernels, "--out", str(Path(home) / "out")]
+    if models:
+        cmd += ["--models", *models]
+    log = open(Path(home) / "server.log", "ab")
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(home), start_new_session=True)
+
+
+def seats(port, token):
+    import urllib.request
+
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/pandas-nb/seats?token={token}", timeout=10) as r:
+        return json.loads(r.read())
+
+
+def wait_ready(proc, port, token, class_size, timeout, log):
+    """Seconds until every kernel of the class is ready."""
+    t0 = time.time()
+    while True:
+        if proc.poll() is not None:
+            raise RuntimeError("the demo server ended:\n" + Path(log).read_text()[-3000:])
+        if time.time() - t0 > timeout:
+            raise RuntimeError(f"the class's kernels were not ready after {timeout} s:\n"
+                               + Path(log).read_text()[-3000:])
+        try:
+            s = seats(port, token)
+            if s.get("ready", 0) >= class_size:
+                return time.time() - t0
+        except OSError:
+            pass
+        time.sleep(0.25)
+
+
+# ----------------------------------------------------------------------------- a light client
+#: the websocket protocol JupyterLab's front end (and Voila's) speaks: no JSON re-encoding on the server
+WS_PROTOCOL = "v1.kernel.websocket.jupyter.org"
+
+
+def _decode_ws(message):
+    """A ``v1.kernel.websocket.jupyter.org`` frame as ``(channel, msg_type, content)``: 8-byte
+    little-endian offset count and offsets, then the channel and header, parent header, metadata,
+    content, buffers."""
+    n = int.from_bytes(message[:8], "little")
+    offsets = [int.from_bytes(message[8 * (i + 1):8 * (i + 2)], "little") for i in range(n)]
+    parts = [message[offsets[i]:offsets[i + 1]] for i in range(n - 1)]
+    return parts[0].decode(), json.loads(parts[1])["msg_type"], json.loads(parts[4])
+
+
+def _msg(msg_type, content, session, channel="shell", metadata=None):
+    """A message to the kernel in the same framing."""
+    header = {"msg_id": uuid.uuid4().hex, "msg_type": msg_type, "session": session, "username": "student",
+              "version": "5.3", "date": ""}
+    parts = [json.dumps(x).encode() for x in (header, {}, metadata or {}, content)]
+    chan = channel.encode()
+    offsets = [8 * (1 + 1 + len(parts) + 1)]
+    offsets.append(offsets[-1] + len(chan))
+    for part in parts:
+        offsets.append(offsets[-1] + len(part))
+    return b"".join([len(offsets).to_bytes(8, "little"), *(o.to_bytes(8, "little") for o in offsets), chan, *parts])
+
+
+async def student(port, token, timeout):
+    """One light client (see the module docstring); a dict of what it saw."""
+    import re
+
+    from tornado.httpclient import AsyncHTTPClient, HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    t0 = time.time()
+    out = {"status": "failed"}
+    try:
+        r = await AsyncHTTPClient().fetch(HTTPRequest(f"http://127.0.0.1:{port}/?token={token}",
+                                                      request_timeout=timeout, connect_timeout=timeout,
+                                                      follow_redirects=False), raise_error=False)
+        if r.code != 200:
+            return {"status": "failed", "error": f"HTTP {r.code} to {r.headers.get('Location')}"}
+        body = r.body.decode()
+        out["html_s"] = time.time() - t0
+        if 'id="pandas-nb-waiting"' in body:
+            msg = re.search(r'id="pandas-nb-waiting-message">([^<]*)<', body)
+            return {"status": "waiting", "html_s": out["html_s"], "message": html.unescape(msg.group(1)) if msg else ""}
+        kernel = re.search(r'"kernelId": "([0-9a-f-]+)"', body)
+        if not kernel:
+            out["error"] = "no kernel id in the page"
+            return out
+        session = uuid.uuid4().hex
+        cookie = "; ".join(c.split(";")[0] for c in r.headers.get_list("Set-Cookie"))   # as a browser would
+        ws = await websocket_connect(HTTPRequest(f"ws://127.0.0.1:{port}/api/kernels/{kernel.group(1)}/channels"
+                                                 f"?session_id={session}", headers={"Cookie": cookie},
+                                                 connect_timeout=timeout), max_message_size=1 << 30,
+                                     subprotocols=[WS_PROTOCOL])
+        comm_id = uuid.uuid4().hex
+        ws.write_message(_msg("comm_open", {"comm_id": comm_id, "target_name": "jupyter.widget.control",
+                                            "data": {}}, session, metadata={"version": "1.0.0"}), binary=True)
+        ws.write_message(_msg("comm_msg", {"comm_id": comm_id, "data": {"method": "request_states"}}, session),
+                         binary=True)
+        deadline = t0 + timeout
+        while time.time() < deadline:
+            m = await asyncio.wait_for(ws.read_message(), deadline - time.time())
+            if m is None:
+                out["error"] = "the kernel websocket closed"
+                break
+            _, msg_type, content = _decode_ws(m)
+            data = content.get("data", {})
+            if msg_type == "comm_msg" and data.get("method") == "update_states":
+                states = data.get("states", {})
+                renderers = sum(1 for s in states.values() if s.get("state", {}).get("_model_name") == "RendererModel")
+                out.update(status="working" if renderers >= 4 else "incomplete", working_s=time.time() - t0,
+                           widgets=len(states), renderers=renderers, bytes=len(json.dumps(states)))
+                break
+        out["ws"] = ws
+    except Exception as err:       # a failed student is reported with the reason, not raised
+        out["error"] = f"{type(err).__name__}: {err}"
+    return out
+
+
+async def a_class(port, token, n, timeout):
+    results = await asyncio.gather(*(student(port, token, timeout) for _ in range(n)))
+    for r in results:
+        ws = r.pop("ws", None)
+        if ws is not None:
+            ws.close()
+    return results
+
+
+# ----------------------------------------------------------------------------- browsers
+def browsers(port, token, k, timeout, out_dir):
+    """K headless Chromium pages opened at once; seconds to four drawn 3D views for each."""
+    from playwright.sync_api import sync_playwright
+
+    bf = _browser_fixtures()
+    exe = bf.chromium()
+    if exe is None:
+        raise SystemExit("chromium not found (apt-get install -y chromium)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with sync_playwright() as pw:
+        b = bf.launch(pw, exe)
+        pages = [b.new_page(viewport={"width": 1400, "height": 1200}) for _ in range(k)]
+        t0 = time.time()
+        for p in pages:
+            p.goto(f"http://127.0.0.1:{port}/?token={token}", wait_until="commit")
+        for i, p in enumerate(pages):
+            drawn = {}
+            try:
+                p.wait_for_selector(".pandas-nb-demo-mix-view canvas", timeout=timeout * 1000)
+                while time.time() - t0 < timeout:
+                    for n in VIEWS:
+                        if n not in drawn:
+                            el = p.locator(f".pandas-nb-demo-{n}-view div.jupyter-widget.jupyter-threejs").first
+                            frac = bf.drawn_fraction(bf.pixels(el.screenshot()))
+                            if frac > bf.DRAWN_FRACTION:
+                                drawn[n] = round(frac, 3)
+                    if len(drawn) == len(VIEWS):
+                        break
+                    p.wait_for_timeout(100)
+            except Exception as err:       # reported per page
+                rows.append({"page": i, "error": f"{type(err).__name__}: {err}"})
+                continue
+            p.screenshot(path=str(out_dir / f"student_{i}.png"), full_page=True)
+            rows.append({"page": i, "all_views_drawn_s": round(time.time() - t0, 2), "drawn_fraction": drawn})
+        b.close()
+    return rows
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--students", type=int, default=8, help="light clients opened at once")
+    p.add_argument("--browsers", type=int, default=0, help="headless Chromium pages instead of light clients")
+    p.add_argument("--class-size", type=int, default=30, help="--class-size of the server (default 30)")
+    p.add_argument("--kernels", choices=("fork", "plain"), default="fork")
+    p.add_argument("--models", nargs="+", default=None, help="--models of the server (default all)")
+    p.add_argument("--timeout", type=float, default=120.0, help="seconds a client waits at most")
+    p.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    a = p.parse_args(argv)
+    bf = _browser_fixtures()
+    token = secrets.token_urlsafe(24)
+    port = bf.free_port()
+    report = {"students": a.students, "browsers": a.browsers, "class_size": a.class_size, "kernels": a.kernels,
+              "cores": os.cpu_count(), "load_before": round(os.getloadavg()[0], 2)}
+    with tempfile.TemporaryDirectory() as home:
+        t0 = time.time()
+        proc = start_server(home, a.class_size, a.kernels, port, token, a.models)
+        sampler = MemorySampler(proc.pid)
+        sampler.start()
+        try:
+            report["class_ready_s"] = round(wait_ready(proc, port, token, a.class_size, 900,
+                                                       Path(home) / "server.log"), 2)
+            time.sleep(2.0)
+            n, rss, pss = tree_memory(proc.pid)
+            report["ready_memory"] = {"procs": n, "rss_gb": round(rss / 1e9, 3), "pss_gb": round(pss / 1e9, 3)}
+            report["load_at_start"] = round(os.getloadavg()[0], 2)
+            if a.browsers:
+                report["pages"] = browsers(port, token, a.browsers, a.timeout, REPO / "artifacts" / "demo_class")
+            else:
+                rows = asyncio.run(a_class(port, token, a.students, a.timeout))
+                report["clients"] = [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
+                                     for r in rows]
+                working = [r["working_s"] for r in rows if r["status"] == "working"]
+                report["working"] = len(working)
+                report["waiting"] = sum(r["status"] == "waiting" for r in rows)
+                report["failed"] = len(rows) - len(working) - report["waiting"]
+                if working:
+                    report["working_s"] = {"median": round(statistics.median(working), 2),
+                                           "max": round(max(working), 2)}
+                waits = [r["html_s"] for r in rows if r["status"] == "waiting"]
+                if waits:
+                    report["waiting_page_s"] = round(max(waits), 2)
+                    report["waiting_message"] = next(r["message"] for r in rows if r["status"] == "waiting")
+                time.sleep(1.0)
+            peak = sampler.stop()
+            report["peak_memory"] = {"procs": peak["procs"], "rss_gb": round(peak["rss"] / 1e9, 3),
+                                     "pss_gb": round(peak["pss"] / 1e9, 3)}
+            report["load_after"] = round(os.getloadavg()[0], 2)
+            report["total_s"] = round(time.time() - t0, 1)
+        finally:
+            if sampler.is_alive():
+                sampler.stop()
+            bf.stop(proc)
+    text = json.dumps(report, indent=1)
+    if a.json:
+        a.json.write_text(text + "\n")
+    summary = {k: v for k, v in report.items() if k not in ("clients",)}
+    print(json.dumps(summary, indent=1))
+    if report.get("clients"):
+        bad = [r for r in report["clients"] if r["status"] not in ("working", "waiting")]
+        for r in bad[:5]:
+            print("not working:", r)
+
+
+if __name__ == "__main__":
+    main()
