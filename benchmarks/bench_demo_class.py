@@ -90,6 +90,44 @@ def tree_memory(pid):
     return len(procs), rss * 1024, pss * 1024
 
 
+def _role(proc, root):
+    cmd = " ".join(proc.cmdline())
+    if proc.pid == root:
+        return "server"
+    parent = proc.parent()
+    if "ipykernel" in cmd or (parent is not None and "pandas_nb.demo.forkserver" in " ".join(parent.cmdline())):
+        return "kernels"            # a forked kernel keeps the model server's command line
+    if "pandas_nb.demo.forkserver" in cmd:
+        return "model server"
+    if "_kernel_client.py" in cmd:
+        return "kernel clients"
+    return "other"
+
+
+def memory_by_role(pid):
+    """{role: {"n", "rss_mb", "pss_mb"}} over the server's process tree: the server, the model server,
+    the kernels, the kernel clients of fork mode."""
+    import psutil
+
+    out = {}
+    try:
+        root = psutil.Process(pid)
+        procs = [root] + root.children(recursive=True)
+    except psutil.NoSuchProcess:
+        return out
+    for p in procs:
+        try:
+            role = _role(p, pid)
+        except psutil.Error:
+            continue
+        r = _rollup(p.pid)
+        d = out.setdefault(role, {"n": 0, "rss_mb": 0.0, "pss_mb": 0.0})
+        d["n"] += 1
+        d["rss_mb"] = round(d["rss_mb"] + r.get("Rss", 0) / 1024, 1)
+        d["pss_mb"] = round(d["pss_mb"] + r.get("Pss", 0) / 1024, 1)
+    return out
+
+
 class MemorySampler(threading.Thread):
     """Samples :func:`tree_memory` every ``every`` seconds; keeps the peaks."""
 
@@ -113,7 +151,7 @@ class MemorySampler(threading.Thread):
 
 
 # ----------------------------------------------------------------------------- the server
-def start_server(home, class_size, kernels, port, token, models=None):
+def start_server(home, class_size, kernels, port, token, models=None, extra=()):
     """``bash scripts/demo.sh --network`` as the README says; returns the process."""
     bf = _browser_fixtures()
     env = bf.jupyter_env(Path(home) / "jupyter")
@@ -123,6 +161,7 @@ def start_server(home, class_size, kernels, port, token, models=None):
            str(port), "--class-size", str(class_size), "--kernels", kernels, "--out", str(Path(home) / "out")]
     if models:
         cmd += ["--models", *models]
+    cmd += list(extra)
     log = open(Path(home) / "server.log", "ab")
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(home), start_new_session=True)
 
@@ -310,7 +349,8 @@ def main(argv=None):
                                                        Path(home) / "server.log"), 2)
             time.sleep(2.0)
             n, rss, pss = tree_memory(proc.pid)
-            report["ready_memory"] = {"procs": n, "rss_gb": round(rss / 1e9, 3), "pss_gb": round(pss / 1e9, 3)}
+            report["ready_memory"] = {"procs": n, "rss_gb": round(rss / 1e9, 3), "pss_gb": round(pss / 1e9, 3),
+                                      "by_role": memory_by_role(proc.pid)}
             report["load_at_start"] = round(os.getloadavg()[0], 2)
             if a.browsers:
                 report["pages"] = browsers(port, token, a.browsers, a.timeout, REPO / "artifacts" / "demo_class")
@@ -330,6 +370,7 @@ def main(argv=None):
                     report["waiting_page_s"] = round(max(waits), 2)
                     report["waiting_message"] = next(r["message"] for r in rows if r["status"] == "waiting")
                 time.sleep(1.0)
+            report["end_memory_by_role"] = memory_by_role(proc.pid)
             peak = sampler.stop()
             report["peak_memory"] = {"procs": peak["procs"], "rss_gb": round(peak["rss"] / 1e9, 3),
                                      "pss_gb": round(peak["pss"] / 1e9, 3)}

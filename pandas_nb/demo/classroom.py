@@ -119,7 +119,7 @@ def waiting_page(seats: Seats, seats_url: str = SEATS_PATH, poll_s: float = 2.0)
     True
     """
     msg = html.escape(seats.message())
-    url = json.dumps(str(seats_url))
+    url = json.dumps(str(seats_url)).replace("<", "\\u003c")       # no "</script>" inside the script
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>PaNDaS demo: please wait</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">
@@ -259,8 +259,10 @@ class ClassroomKernelSpecManager(_kernel_spec_manager_base()):
 
     def get_kernel_spec(self, kernel_name):
         spec = super().get_kernel_spec(kernel_name)
-        if os.environ.get(ENV_SOCKET) and spec.language.lower() == "python":
+        socket_path = os.environ.get(ENV_SOCKET)
+        if socket_path and spec.language.lower() == "python":
             spec.argv = [sys.executable, "-S", str(KERNEL_CLIENT), "-f", "{connection_file}"]
+            spec.env = {**spec.env, ENV_SOCKET: socket_path}
             spec.interrupt_mode = "signal"
         return spec
 
