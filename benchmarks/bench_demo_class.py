@@ -319,6 +319,18 @@ def browsers(port, token, k, timeout, out_dir):
                 continue
             p.screenshot(path=str(out_dir / f"student_{i}.png"), full_page=True)
             rows.append({"page": i, "all_views_drawn_s": round(time.time() - t0, 2), "drawn_fraction": drawn})
+        in_use = seats(port, token)["in_use"]
+        t1 = time.time()
+        for p in pages:
+            # the student leaves: the page's beforeunload beacon asks Voila to shut its kernel down
+            # (Playwright's page.close() loses that beacon in headless Chromium, leaving does not)
+            p.goto("about:blank")
+            p.close()
+        while time.time() - t1 < 30 and seats(port, token)["in_use"] > 0:
+            time.sleep(0.2)
+        left = seats(port, token)
+        rows.append({"in_use_before_closing": in_use, "in_use_after_closing": left["in_use"],
+                     "released_s": round(time.time() - t1, 2), "ready_after_closing": left["ready"]})
         b.close()
     return rows
 

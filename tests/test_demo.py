@@ -10,7 +10,8 @@ then the tests, in order, check that
 - dragging the t slider and the radius slider changes the pixels of the views;
 - a double-click on the mask view moves the geodesic ball (its centre vertex and the colours);
 - a file name that leaves the output folder and a malformed upload get a message on the page;
-- switching the model redraws every view.
+- switching the model redraws every view;
+- a page that is left gives its kernel back, and the class's pool fills again.
 
 Screenshots, the console log and the time to the first view go to ``artifacts/demo/``
 (gitignored); ``first_view.png`` is the README's ``docs/demo.png``. Without Chromium or
@@ -289,3 +290,32 @@ def test_other_addresses_need_the_printed_token(tmp_path):
     finally:
         stop(proc)
         log.close()
+
+
+def test_leaving_the_page_gives_its_place_back(browser, server, page):
+    """A second student opens the page and leaves it: the page's kernel is shut down (Voila's
+    beforeunload beacon) and the class's pool is full again."""
+    from urllib.request import urlopen
+
+    def seats():
+        with urlopen(server["url"] + "pandas-nb/seats", timeout=10) as r:
+            return json.loads(r.read())
+
+    before = seats()
+    assert before["capacity"] >= 2 and before["in_use"] >= 1, before      # the module's page holds one place
+    ctx = browser.new_context(viewport={"width": 1400, "height": 1200})
+    try:
+        p = ctx.new_page()
+        p.goto(server["url"], wait_until="domcontentloaded")
+        p.wait_for_selector(".pandas-nb-demo-mix-view canvas", timeout=120_000)
+        assert seats()["in_use"] == before["in_use"] + 1
+        p.goto("about:blank")
+        deadline = time.time() + 30
+        while time.time() < deadline and seats()["in_use"] > before["in_use"]:
+            time.sleep(0.2)
+        assert seats()["in_use"] == before["in_use"], "the page's kernel was not shut down when it was left"
+        while time.time() < deadline and seats()["ready"] < before["capacity"] - before["in_use"]:
+            time.sleep(0.2)
+        assert seats()["ready"] == before["capacity"] - before["in_use"], f"the pool was not refilled: {seats()}"
+    finally:
+        ctx.close()

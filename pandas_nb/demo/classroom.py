@@ -341,6 +341,9 @@ class ClassroomPageHandler(_page_handler_base()):
                               seats.in_use, seats.capacity)
                 self.finish(waiting_page(seats, self.base_url.rstrip("/") + SEATS_PATH))
                 return
+            # the page shuts its kernel down on `beforeunload` with a POST that carries the _xsrf
+            # cookie; a preheated page is rendered without a request, so set the cookie here
+            self.xsrf_token  # noqa: B018 (tornado sets the cookie when the token is read)
         await super().get(path)
 
 
