@@ -219,8 +219,10 @@ def _msg(msg_type, content, session, channel="shell", metadata=None):
     return b"".join([len(offsets).to_bytes(8, "little"), *(o.to_bytes(8, "little") for o in offsets), chan, *parts])
 
 
-async def student(port, token, timeout):
-    """One light client (see the module docstring); a dict of what it saw."""
+async def student(port, token, timeout, follow_waiting=False):
+    """One light client (see the module docstring); a dict of what it saw. With ``follow_waiting``
+    a client that gets the waiting page does what its script does: asks ``/pandas-nb/seats`` every
+    2 s and loads the page again once a place is ready (``waited_s``: seconds on the waiting page)."""
     import re
 
     from tornado.httpclient import AsyncHTTPClient, HTTPRequest
@@ -229,16 +231,26 @@ async def student(port, token, timeout):
     t0 = time.time()
     out = {"status": "failed"}
     try:
-        r = await AsyncHTTPClient().fetch(HTTPRequest(f"http://127.0.0.1:{port}/?token={token}",
-                                                      request_timeout=timeout, connect_timeout=timeout,
-                                                      follow_redirects=False), raise_error=False)
-        if r.code != 200:
-            return {"status": "failed", "error": f"HTTP {r.code} to {r.headers.get('Location')}"}
-        body = r.body.decode()
-        out["html_s"] = time.time() - t0
-        if 'id="pandas-nb-waiting"' in body:
+        while True:
+            r = await AsyncHTTPClient().fetch(HTTPRequest(f"http://127.0.0.1:{port}/?token={token}",
+                                                          request_timeout=timeout, connect_timeout=timeout,
+                                                          follow_redirects=False), raise_error=False)
+            if r.code != 200:
+                return {"status": "failed", "error": f"HTTP {r.code} to {r.headers.get('Location')}"}
+            body = r.body.decode()
+            out.setdefault("html_s", time.time() - t0)
+            if 'id="pandas-nb-waiting"' not in body:
+                break
             msg = re.search(r'id="pandas-nb-waiting-message">([^<]*)<', body)
-            return {"status": "waiting", "html_s": out["html_s"], "message": html.unescape(msg.group(1)) if msg else ""}
+            out.setdefault("message", html.unescape(msg.group(1)) if msg else "")
+            if not follow_waiting or time.time() - t0 > timeout:
+                return {**out, "status": "waiting"}
+            while time.time() - t0 < timeout:
+                await asyncio.sleep(2.0)
+                s = await AsyncHTTPClient().fetch(f"http://127.0.0.1:{port}/pandas-nb/seats?token={token}")
+                if json.loads(s.body)["ready"] > 0:
+                    break
+            out["waited_s"] = time.time() - t0
         kernel = re.search(r'"kernelId": "([0-9a-f-]+)"', body)
         if not kernel:
             out["error"] = "no kernel id in the page"
@@ -274,8 +286,8 @@ async def student(port, token, timeout):
     return out
 
 
-async def a_class(port, token, n, timeout):
-    results = await asyncio.gather(*(student(port, token, timeout) for _ in range(n)))
+async def a_class(port, token, n, timeout, follow_waiting=False):
+    results = await asyncio.gather(*(student(port, token, timeout, follow_waiting) for _ in range(n)))
     for r in results:
         ws = r.pop("ws", None)
         if ws is not None:
@@ -345,6 +357,9 @@ def main(argv=None):
     p.add_argument("--models", nargs="+", default=None, help="--models of the server (default all)")
     p.add_argument("--timeout", type=float, default=120.0, help="seconds a client waits at most")
     p.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    p.add_argument("--arrive-at-start", action="store_true",
+                   help="open the clients as soon as the server listens, before its kernels are ready; a client "
+                        "on the waiting page follows it (polls the seats, loads the page again)")
     a = p.parse_args(argv)
     bf = _browser_fixtures()
     token = secrets.token_urlsafe(24)
@@ -357,9 +372,17 @@ def main(argv=None):
         sampler = MemorySampler(proc.pid)
         sampler.start()
         try:
-            report["class_ready_s"] = round(wait_ready(proc, port, token, a.class_size, 900,
-                                                       Path(home) / "server.log"), 2)
-            time.sleep(2.0)
+            if a.arrive_at_start:              # the students come in as the server starts listening
+                while not bf.port_open(port):
+                    if proc.poll() is not None or time.time() - t0 > 600:
+                        raise RuntimeError("the demo server did not start:\n"
+                                           + (Path(home) / "server.log").read_text()[-3000:])
+                    time.sleep(0.05)
+                report["listening_s"] = round(time.time() - t0, 2)
+            else:
+                report["class_ready_s"] = round(wait_ready(proc, port, token, a.class_size, 900,
+                                                           Path(home) / "server.log"), 2)
+                time.sleep(2.0)
             n, rss, pss = tree_memory(proc.pid)
             report["ready_memory"] = {"procs": n, "rss_gb": round(rss / 1e9, 3), "pss_gb": round(pss / 1e9, 3),
                                       "by_role": memory_by_role(proc.pid)}
@@ -367,7 +390,7 @@ def main(argv=None):
             if a.browsers:
                 report["pages"] = browsers(port, token, a.browsers, a.timeout, REPO / "artifacts" / "demo_class")
             else:
-                rows = asyncio.run(a_class(port, token, a.students, a.timeout))
+                rows = asyncio.run(a_class(port, token, a.students, a.timeout, follow_waiting=a.arrive_at_start))
                 report["clients"] = [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
                                      for r in rows]
                 working = [r["working_s"] for r in rows if r["status"] == "working"]
@@ -377,6 +400,10 @@ def main(argv=None):
                 if working:
                     report["working_s"] = {"median": round(statistics.median(working), 2),
                                            "max": round(max(working), 2)}
+                waited = [r["waited_s"] for r in rows if "waited_s" in r]
+                if waited:
+                    report["followed_waiting_page"] = {"n": len(waited), "max_waited_s": round(max(waited), 2)}
+                    report["waiting_message"] = next(r["message"] for r in rows if "waited_s" in r)
                 waits = [r["html_s"] for r in rows if r["status"] == "waiting"]
                 if waits:
                     report["waiting_page_s"] = round(max(waits), 2)
@@ -392,6 +419,11 @@ def main(argv=None):
             if sampler.is_alive():
                 sampler.stop()
             bf.stop(proc)
+            logs = REPO / "artifacts" / "demo_class"
+            logs.mkdir(parents=True, exist_ok=True)
+            kind = f"browsers{a.browsers}" if a.browsers else f"students{a.students}"
+            (logs / f"server_{a.kernels}_class{a.class_size}_{kind}.log").write_bytes(
+                (Path(home) / "server.log").read_bytes())
     text = json.dumps(report, indent=1)
     if a.json:
         a.json.write_text(text + "\n")

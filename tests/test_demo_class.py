@@ -121,6 +121,7 @@ class FakePooledManager:
         self.kernel_pools_config = {}
         self._pools = {}
         self.pending = []
+        self.renders = []
         self.alive = set()
         self.started = 0
         self.fill_if_needed(delay=0, notebook_name=self.notebook_path)
@@ -132,11 +133,13 @@ class FakePooledManager:
             pool.append(fut)
             self.pending.append(fut)
 
-    def start(self, n=1):
-        """Let ``n`` pending kernels finish starting (their notebook has run)."""
+    def start(self, n=1, run=True):
+        """Let ``n`` pending kernels finish starting (with ``run``: their notebook has run too)."""
         for fut in self.pending[:n]:
             done = asyncio.get_event_loop().create_future()
-            done.set_result(None)
+            if run:
+                done.set_result(None)
+            self.renders.append(done)
             kid = f"k{self.started}"
             self.started += 1
             self.alive.add(kid)
@@ -153,6 +156,13 @@ class FakePooledManager:
 
     def list_kernel_ids(self):
         return sorted(self.alive)
+
+    class log:                                      # noqa: N801 (stands for a logger)
+        warnings = []
+
+        @classmethod
+        def warning(cls, *args):
+            cls.warnings.append(args)
 
 
 def test_pool_stays_within_the_class():
@@ -184,6 +194,23 @@ def test_pool_stays_within_the_class():
         km.alive.discard("k1")                       # a kernel that died on its own frees its place too
         assert km.seats().in_use == 1
         assert km.seats().start_s >= 0
+
+    asyncio.run(scenario())
+
+
+def test_a_kernel_is_ready_once_its_notebook_has_run_and_a_failed_one_is_replaced():
+    async def scenario():
+        km = classroom_kernel_manager(FakePooledManager, 2)()
+        km.start(1, run=False)
+        await asyncio.sleep(0)
+        s = km.seats()
+        assert (s.ready, s.starting) == (0, 2), "a kernel still running the notebook is not ready"
+        km.renders[0].set_result(None)
+        assert km.seats().ready == 1
+        km.pending.pop(0).set_exception(RuntimeError("no kernel"))
+        s = km.seats()
+        assert (s.ready, s.starting) == (1, 1) and len(km._pools["demo.ipynb"]) == 2, "the failed place was not refilled"
+        assert km.log.warnings
 
     asyncio.run(scenario())
 

@@ -53,8 +53,8 @@ class Seats:
     Attributes:
         capacity: pages served at once (``--class-size``).
         in_use: pages handed to students and still open.
-        ready: kernels on standby that a new page can take now.
-        starting: kernels on standby still starting.
+        ready: kernels on standby that a new page can take now (started, and the notebook has run).
+        starting: kernels on standby still starting or running the notebook.
         start_s: seconds one kernel takes to start (measured, or a first guess).
         started_s: seconds since the oldest kernel still starting began (0 when none).
         reclaim_after: seconds after which an idle kernel with no browser connected is reclaimed.
@@ -161,6 +161,14 @@ def class_size_for_memory(total_bytes: int, per_page_bytes: int, base_bytes: int
 
 
 # ----------------------------------------------------------------------------- the kernel manager
+def _has_run(task) -> bool:
+    """A pool entry whose kernel has started and has run the notebook (Voila's render task is done)."""
+    if not task.done() or task.cancelled() or task.exception() is not None:
+        return False
+    render = task.result()["task"]
+    return render.done() and not render.cancelled() and render.exception() is None
+
+
 def classroom_kernel_manager(base, class_size: int, reclaim_after: int = DEFAULT_RECLAIM_AFTER):
     """Voilà's pooled kernel manager class ``base`` with the class's capacity rules:
 
@@ -206,9 +214,8 @@ def classroom_kernel_manager(base, class_size: int, reclaim_after: int = DEFAULT
 
         async def get_rendered_notebook(self, notebook_name, extra_kernel_env_variables={}, **kwargs):
             pool = self._pools.get(notebook_name, [])
-            # ready ones first: the one whose notebook has run, then any that has started
-            pool.sort(key=lambda t: 0 if t.done() and not t.exception() and t.result()["task"].done()
-                      else 1 if t.done() else 2)
+            # ready ones first (the notebook has run), then those started, then those starting
+            pool.sort(key=lambda t: 0 if _has_run(t) else 1 if t.done() else 2)
             st = self._classroom()
             st["_taking"] += 1                  # this page's kernel is no longer a place to refill
             try:
@@ -233,8 +240,16 @@ def classroom_kernel_manager(base, class_size: int, reclaim_after: int = DEFAULT
             alive = set(self.list_kernel_ids())
             st["_handed_out"] &= alive
             pool = self._pools.get(notebook_name, [])
-            ready = sum(1 for t in pool if t.done() and not t.cancelled() and t.exception() is None)
-            starting = sum(1 for t in pool if not t.done())
+            failed = [t for t in pool if t.done() and (t.cancelled() or t.exception() is not None)]
+            if failed:                          # a kernel that did not start: its place is started again
+                for t in failed:
+                    self.log.warning("pandas-nb demo: a kernel of the pool did not start: %r",
+                                     None if t.cancelled() else t.exception())
+                    pool.remove(t)
+                self.fill_if_needed(notebook_name=notebook_name)
+            ready = sum(1 for t in pool if _has_run(t))
+            starting = sum(1 for t in pool if not t.done() or (not t.cancelled() and t.exception() is None
+                                                                and not _has_run(t)))
             now = time.monotonic()
             waiting = [max(0.0, now - st["_queued_at"][id(t)]) for t in pool if not t.done() and id(t) in st["_queued_at"]]
             times = st["_start_times"]
