@@ -19,10 +19,15 @@ proportional set sizes (PSS, from ``/proc/PID/smaps_rollup``, which splits each 
 the processes that share it: the memory the tree really holds). Forked kernels share most of their
 pages, so their RSS sum counts the shared part once per kernel.
 
-``--browsers K`` instead opens K pages in headless Chromium at once and times them to four drawn
-3D views (screenshots in ``artifacts/demo_class/``)::
+``--arrive-at-start`` opens the clients as soon as the server listens, before its kernels are
+ready: those that get the waiting page do what its script does (ask ``/pandas-nb/seats`` every
+2 s, load the page again when a place is ready), and their time includes that wait.
 
-    python benchmarks/bench_demo_class.py --students 30 [--class-size 30] [--kernels fork|plain] [--json OUT]
+``--browsers K`` instead opens K pages in headless Chromium at once, times them to four drawn 3D
+views (screenshots in ``artifacts/demo_class/``), then leaves the pages and times the return of
+their places. The server's log goes to ``artifacts/demo_class/`` too::
+
+    python benchmarks/bench_demo_class.py --students 30 [--class-size 30] [--kernels fork|plain] [--arrive-at-start] [--json OUT]
     python benchmarks/bench_demo_class.py --browsers 3 --class-size 4
 
 The machine's load average is printed: other work on the cores slows everything.

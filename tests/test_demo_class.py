@@ -90,6 +90,8 @@ def test_classroom_argv():
     assert any("ClassroomKernelSpecManager" in a for a in argv)
     assert demo.classroom_argv(4, 20, fork=False)[-2:] == ["--MappingKernelManager.cull_interval=20",
                                                             "--MappingKernelManager.cull_connected=False"]
+    assert "--KernelManager.transport=ipc" not in demo.classroom_argv(4, 20, fork=False, ipc=False)
+    assert ("--KernelManager.transport=ipc" in demo.classroom_argv(4, 20, fork=True)) == sys.platform.startswith("linux")
     for bad in [(0, 600), (4, 5)]:
         with pytest.raises(ValueError):
             demo.classroom_argv(*bad, fork=True)
@@ -211,6 +213,23 @@ def test_a_kernel_is_ready_once_its_notebook_has_run_and_a_failed_one_is_replace
         s = km.seats()
         assert (s.ready, s.starting) == (1, 1) and len(km._pools["demo.ipynb"]) == 2, "the failed place was not refilled"
         assert km.log.warnings
+
+    asyncio.run(scenario())
+
+
+def test_a_kernel_that_never_runs_the_notebook_is_replaced(monkeypatch):
+    async def scenario():
+        km = classroom_kernel_manager(FakePooledManager, 1)()
+        km.start(1, run=False)
+        await asyncio.sleep(0)
+        assert km.seats().starting == 1 and km.alive == {"k0"}
+        monkeypatch.setattr(classroom, "STUCK_AFTER_S", -1.0)
+        km.seats()                                   # first seen started now
+        km.seats()
+        await asyncio.sleep(0)
+        assert km.renders[0].cancelled() and km.alive == set(), "the stuck kernel was not shut down"
+        s = km.seats()
+        assert len(km._pools["demo.ipynb"]) == 1 and s.starting == 1, "no kernel was started in its place"
 
     asyncio.run(scenario())
 

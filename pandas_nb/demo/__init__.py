@@ -143,18 +143,26 @@ def voila_argv(host: str, port: int, token: str, open_browser: bool = False) -> 
     return argv
 
 
-def classroom_argv(class_size: int, reclaim_after: int, fork: bool) -> list[str]:
+def classroom_argv(class_size: int, reclaim_after: int, fork: bool, ipc: bool | None = None) -> list[str]:
     """Voilà's arguments for a class: ``class_size`` preheated kernels, reclaiming idle kernels that
-    have no browser connected after ``reclaim_after`` seconds, the fork-mode kernel command.
+    have no browser connected after ``reclaim_after`` seconds, the fork-mode kernel command, and
+    kernels on Unix sockets instead of TCP ports (``ipc``; default: on Linux).
 
-    >>> classroom_argv(30, 600, True)[:2]
-    ['--VoilaConfiguration.preheat_kernel=True', '--VoilaConfiguration.default_pool_size=30']
+    >>> classroom_argv(30, 600, True, ipc=True)[:3]
+    ['--VoilaConfiguration.preheat_kernel=True', '--VoilaConfiguration.default_pool_size=30', '--KernelManager.transport=ipc']
     """
+    import sys
+
+    if ipc is None:
+        ipc = sys.platform.startswith("linux")
     if int(class_size) < 1:
         raise ValueError(f"--class-size must be >= 1, got {class_size}")
     if int(reclaim_after) < 10:
         raise ValueError(f"--reclaim-after must be >= 10 seconds, got {reclaim_after}")
     argv = ["--VoilaConfiguration.preheat_kernel=True", f"--VoilaConfiguration.default_pool_size={int(class_size)}",
+            # kernels on Unix sockets: a class of kernels starting together on random TCP ports collide
+            # ("Address already in use"), and the page of a kernel restarted on new ports never arrives
+            *(["--KernelManager.transport=ipc"] if ipc else []),
             f"--MappingKernelManager.cull_idle_timeout={int(reclaim_after)}",
             f"--MappingKernelManager.cull_interval={min(60, int(reclaim_after))}",
             "--MappingKernelManager.cull_connected=False"]

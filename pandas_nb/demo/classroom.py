@@ -20,6 +20,7 @@ Voilà's kernel pool), :class:`ClassroomKernelSpecManager` (the kernel command i
 """
 from __future__ import annotations
 
+import asyncio
 import html
 import json
 import os
@@ -44,6 +45,8 @@ KERNEL_CLIENT = Path(__file__).resolve().parent / "_kernel_client.py"
 SEATS_PATH = "/pandas-nb/seats"
 #: seconds a kernel takes to become ready before any has been measured
 FIRST_GUESS_S = 10.0
+#: seconds after which a kernel that started but has not run the notebook is given up and replaced
+STUCK_AFTER_S = 300.0
 
 
 @dataclass
@@ -230,9 +233,34 @@ def classroom_kernel_manager(base, class_size: int, reclaim_after: int = DEFAULT
             try:
                 return await super().shutdown_kernel(kernel_id, *args, **kwargs)
             finally:
-                self._classroom()["_handed_out"].discard(kernel_id)
-                if self.notebook_path is not None and self._pools:
+                st = self._classroom()
+                st["_handed_out"].discard(kernel_id)
+                if self.notebook_path is not None and self._pools and not st.get("_closing"):
                     self.fill_if_needed(notebook_name=self.notebook_path)
+
+        async def shutdown_all(self, *args, **kwargs):
+            self._classroom()["_closing"] = True        # the server stops: start no kernel in their place
+            return await super().shutdown_all(*args, **kwargs)
+
+        def _replace_stuck(self, pool, notebook_name):
+            """Give up the kernels that started STUCK_AFTER_S ago and still have not run the notebook
+            (a kernel that died and was restarted leaves its page waiting for ever): shut them down,
+            which starts others in their place."""
+            st = self._classroom()
+            seen = st.setdefault("_started_at", {})
+            now = time.monotonic()
+            for t in list(pool):
+                if not t.done() or t.cancelled() or t.exception() is not None or _has_run(t):
+                    seen.pop(id(t), None)
+                    continue
+                if now - seen.setdefault(id(t), now) > STUCK_AFTER_S:
+                    seen.pop(id(t))
+                    pool.remove(t)
+                    content = t.result()
+                    self.log.warning("pandas-nb demo: kernel %s has not run the notebook after %.0f s; replacing it",
+                                     content["kernel_id"], STUCK_AFTER_S)
+                    content["task"].cancel()
+                    asyncio.ensure_future(self.shutdown_kernel(content["kernel_id"], now=True))
 
         def seats(self, notebook_name=None) -> Seats:
             st = self._classroom()
@@ -247,6 +275,7 @@ def classroom_kernel_manager(base, class_size: int, reclaim_after: int = DEFAULT
                                      None if t.cancelled() else t.exception())
                     pool.remove(t)
                 self.fill_if_needed(notebook_name=notebook_name)
+            self._replace_stuck(pool, notebook_name)
             ready = sum(1 for t in pool if _has_run(t))
             starting = sum(1 for t in pool if not t.done() or (not t.cancelled() and t.exception() is None
                                                                 and not _has_run(t)))
