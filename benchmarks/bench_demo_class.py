@@ -25,7 +25,8 @@ ready: those that get the waiting page do what its script does (ask ``/pandas-nb
 
 ``--browsers K`` instead opens K pages in headless Chromium at once, times them to four drawn 3D
 views (screenshots in ``artifacts/demo_class/``), then leaves the pages and times the return of
-their places. The server's log goes to ``artifacts/demo_class/`` too::
+their places. Pages beyond the class size get the waiting page; the benchmark then times how long
+after the others left it took to open the demo by itself. The server's log goes to ``artifacts/demo_class/`` too::
 
     python benchmarks/bench_demo_class.py --students 30 [--class-size 30] [--kernels fork|plain] [--arrive-at-start] [--json OUT]
     python benchmarks/bench_demo_class.py --browsers 3 --class-size 4
@@ -65,14 +66,16 @@ def _browser_fixtures():
 
 # ----------------------------------------------------------------------------- memory
 def _rollup(pid):
-    """{'Rss': kB, 'Pss': kB} of one process (empty when it is gone)."""
+    """{'Rss': kB, 'Pss': kB, 'Uss': kB} of one process (empty when it is gone); USS is its private
+    pages, what it alone holds."""
     out = {}
     try:
         with open(f"/proc/{pid}/smaps_rollup") as f:
             for line in f:
                 key, _, rest = line.partition(":")
-                if key in ("Rss", "Pss"):
+                if key in ("Rss", "Pss", "Private_Clean", "Private_Dirty"):
                     out[key] = int(rest.split()[0])
+        out["Uss"] = out.pop("Private_Clean", 0) + out.pop("Private_Dirty", 0)
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         pass
     return out
@@ -110,7 +113,7 @@ def _role(proc, root):
 
 
 def memory_by_role(pid):
-    """{role: {"n", "rss_mb", "pss_mb"}} over the server's process tree: the server, the model server,
+    """{role: {"n", "rss_mb", "pss_mb", "uss_mb"}} over the server's process tree: the server, the model server,
     the kernels, the kernel clients of fork mode."""
     import psutil
 
@@ -126,10 +129,10 @@ def memory_by_role(pid):
         except psutil.Error:
             continue
         r = _rollup(p.pid)
-        d = out.setdefault(role, {"n": 0, "rss_mb": 0.0, "pss_mb": 0.0})
+        d = out.setdefault(role, {"n": 0, "rss_mb": 0.0, "pss_mb": 0.0, "uss_mb": 0.0})
         d["n"] += 1
-        d["rss_mb"] = round(d["rss_mb"] + r.get("Rss", 0) / 1024, 1)
-        d["pss_mb"] = round(d["pss_mb"] + r.get("Pss", 0) / 1024, 1)
+        for key in ("Rss", "Pss", "Uss"):
+            d[f"{key.lower()}_mb"] = round(d[f"{key.lower()}_mb"] + r.get(key, 0) / 1024, 1)
     return out
 
 
@@ -317,10 +320,17 @@ def browsers(port, token, k, timeout, out_dir):
         t0 = time.time()
         for p in pages:
             p.goto(f"http://127.0.0.1:{port}/?token={token}", wait_until="commit")
+        waiting = []
         for i, p in enumerate(pages):
             drawn = {}
             try:
-                p.wait_for_selector(".pandas-nb-demo-mix-view canvas", timeout=timeout * 1000)
+                p.wait_for_selector(".pandas-nb-demo-mix-view canvas, #pandas-nb-waiting", timeout=timeout * 1000)
+                if p.locator("#pandas-nb-waiting").count():
+                    p.screenshot(path=str(out_dir / f"waiting_{i}.png"))
+                    rows.append({"page": i, "waiting_page_s": round(time.time() - t0, 2),
+                                 "message": p.locator("#pandas-nb-waiting-message").inner_text()})
+                    waiting.append((i, p))
+                    continue
                 while time.time() - t0 < timeout:
                     for n in VIEWS:
                         if n not in drawn:
@@ -338,7 +348,7 @@ def browsers(port, token, k, timeout, out_dir):
             rows.append({"page": i, "all_views_drawn_s": round(time.time() - t0, 2), "drawn_fraction": drawn})
         in_use = seats(port, token)["in_use"]
         t1 = time.time()
-        for p in pages:
+        for p in [p for p in pages if all(p is not w for _, w in waiting)]:
             # the student leaves: the page's beforeunload beacon asks Voila to shut its kernel down
             # (Playwright's page.close() loses that beacon in headless Chromium, leaving does not)
             p.goto("about:blank")
@@ -348,6 +358,13 @@ def browsers(port, token, k, timeout, out_dir):
         left = seats(port, token)
         rows.append({"in_use_before_closing": in_use, "in_use_after_closing": left["in_use"],
                      "released_s": round(time.time() - t1, 2), "ready_after_closing": left["ready"]})
+        for i, p in waiting:                         # the waiting page opens the demo by itself
+            try:
+                p.wait_for_selector(".pandas-nb-demo-mix-view canvas", timeout=timeout * 1000)
+                p.screenshot(path=str(out_dir / f"after_waiting_{i}.png"))
+                rows.append({"page": i, "demo_opened_after_places_freed_s": round(time.time() - t1, 2)})
+            except Exception as err:       # reported per page
+                rows.append({"page": i, "error": f"{type(err).__name__}: {err}"})
         b.close()
     return rows
 
