@@ -47,6 +47,7 @@ def test_waiting_page_is_self_contained_and_polls():
     assert 'id="pandas-nb-waiting"' in page and 'data-full="true"' in page
     assert '"/base/pandas-nb/seats"' in page and "setTimeout(check, 2000)" in page
     assert "window.location.reload()" in page
+    assert '<link rel="icon" href="data:,">' in page            # no /favicon.ico request (a 403 from Voila)
     assert "http://" not in page and "https://" not in page          # nothing from another host
     tricky = Seats(capacity=1, in_use=1, ready=0, starting=0)
     assert "<script>alert" not in waiting_page(tricky, "</script><script>alert(1)</script>")

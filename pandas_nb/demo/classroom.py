@@ -115,7 +115,8 @@ class Seats:
 def waiting_page(seats: Seats, seats_url: str = SEATS_PATH, poll_s: float = 2.0) -> str:
     """The page a student gets when no kernel is ready: why, for about how long, and a script that
     asks ``seats_url`` every ``poll_s`` seconds and reloads the page when a place is ready. Loads
-    nothing from another host.
+    nothing from another host, and names an empty icon (the browser would ask ``/favicon.ico``, which
+    Voilà refuses with 403, an error in the console).
 
     >>> page = waiting_page(Seats(capacity=2, in_use=2, ready=0, starting=0))
     >>> 'id="pandas-nb-waiting"' in page and "All 2 places" in page
@@ -126,6 +127,7 @@ def waiting_page(seats: Seats, seats_url: str = SEATS_PATH, poll_s: float = 2.0)
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>PaNDaS demo: please wait</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">
+<link rel="icon" href="data:,">
 <style>body{{font-family:sans-serif;max-width:40em;margin:4em auto;line-height:1.5;color:#222}}
 #pandas-nb-waiting{{border-left:4px solid #1565c0;padding:0.5em 1em;background:#e3f2fd}}</style></head>
 <body><h2>PaNDaS classroom demo</h2>
