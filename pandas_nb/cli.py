@@ -29,6 +29,7 @@ Commands:
   (:mod:`pandas_nb.demo`; run ``demo --help``)::
 
       python -m pandas_nb demo [--models hand body face] [--out DIR] [--port P] [--network]
+          [--class-size N] [--kernels fork|plain] [--reclaim-after S]
 
 Errors in the inputs (missing files, a mask of the wrong length, ...) end the command with exit
 status 2 and a one-line message.

@@ -87,13 +87,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--token", default=None,
                    help="access token; generated when serving a network and none is given")
     p.add_argument("--no-browser", action="store_true", help="do not open a web browser")
-    p.add_argument("--class-size", type=int, default=DEFAULT_CLASS_SIZE,
+    p.add_argument("--class-size", type=int, default=DEFAULT_CLASS_SIZE, metavar="N",
                    help=f"pages served at once; their kernels start with the server, and a student beyond them "
                         f"sees a waiting page (default {DEFAULT_CLASS_SIZE}; the README says how many a machine serves)")
     p.add_argument("--kernels", choices=("fork", "plain"), default=default_kernel_mode(),
                    help="fork: every kernel is forked from one model server that loaded torch and the models once "
                         "(shared memory; default on Linux); plain: every kernel loads them itself")
-    p.add_argument("--reclaim-after", type=int, default=DEFAULT_RECLAIM_AFTER,
+    p.add_argument("--reclaim-after", type=int, default=DEFAULT_RECLAIM_AFTER, metavar="SECONDS",
                    help=f"seconds after which a kernel idle with no browser connected (a tab closed without notice) "
                         f"is stopped and its place given back (default {DEFAULT_RECLAIM_AFTER})")
 
