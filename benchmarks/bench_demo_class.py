@@ -19,6 +19,10 @@ proportional set sizes (PSS, from ``/proc/PID/smaps_rollup``, which splits each 
 the processes that share it: the memory the tree really holds). Forked kernels share most of their
 pages, so their RSS sum counts the shared part once per kernel.
 
+``--steps K``: once its page works, each client moves the t slider K times, one after the other
+(each a new frame to decode), all clients at once, and the benchmark reports the seconds from
+each move to the new frame's locality line (median, 90th percentile, max): the class interacting.
+
 ``--arrive-at-start`` opens the clients as soon as the server listens, before its kernels are
 ready: those that get the waiting page do what its script does (ask ``/pandas-nb/seats`` every
 2 s, load the page again when a place is ready), and their time includes that wait.
@@ -227,7 +231,29 @@ def _msg(msg_type, content, session, channel="shell", metadata=None):
     return b"".join([len(offsets).to_bytes(8, "little"), *(o.to_bytes(8, "little") for o in offsets), chan, *parts])
 
 
-async def student(port, token, timeout, follow_waiting=False):
+async def _slider_steps(ws, session, slider_id, steps, deadline):
+    """Move the t slider to ``steps`` new values, one after the other as a student dragging it
+    would; for each, the seconds until the kernel has sent the new frame's locality line (the last
+    thing it updates after decoding the frame)."""
+    times = []
+    for k in range(steps):
+        value = round((k % 20) / 20, 2)           # 0.00, 0.05, ...: each a new frame to decode
+        t1 = time.time()
+        ws.write_message(_msg("comm_msg", {"comm_id": slider_id, "data": {
+            "method": "update", "state": {"value": value}, "buffer_paths": []}}, session), binary=True)
+        while time.time() < deadline:
+            m = await asyncio.wait_for(ws.read_message(), deadline - time.time())
+            if m is None:
+                return times
+            _, msg_type, content = _decode_ws(m)
+            text = content.get("data", {}).get("state", {}).get("value")
+            if msg_type == "comm_msg" and isinstance(text, str) and "inside: mean" in text:
+                times.append(round(time.time() - t1, 4))
+                break
+    return times
+
+
+async def student(port, token, timeout, follow_waiting=False, steps=0):
     """One light client (see the module docstring); a dict of what it saw. With ``follow_waiting``
     a client that gets the waiting page does what its script does: asks ``/pandas-nb/seats`` every
     2 s and loads the page again once a place is ready (``waited_s``: seconds on the waiting page)."""
@@ -287,6 +313,10 @@ async def student(port, token, timeout, follow_waiting=False):
                 renderers = sum(1 for s in states.values() if s.get("state", {}).get("_model_name") == "RendererModel")
                 out.update(status="working" if renderers >= 4 else "incomplete", working_s=time.time() - t0,
                            widgets=len(states), renderers=renderers, bytes=len(json.dumps(states)))
+                if steps:
+                    slider = [k for k, v in states.items() if v.get("model_name") == "FloatSliderModel"
+                              and v.get("state", {}).get("description") == "t"]
+                    out["step_s"] = await _slider_steps(ws, session, slider[0], steps, deadline) if slider else []
                 break
         out["ws"] = ws
     except Exception as err:       # a failed student is reported with the reason, not raised
@@ -294,8 +324,8 @@ async def student(port, token, timeout, follow_waiting=False):
     return out
 
 
-async def a_class(port, token, n, timeout, follow_waiting=False):
-    results = await asyncio.gather(*(student(port, token, timeout, follow_waiting) for _ in range(n)))
+async def a_class(port, token, n, timeout, follow_waiting=False, steps=0):
+    results = await asyncio.gather(*(student(port, token, timeout, follow_waiting, steps) for _ in range(n)))
     for r in results:
         ws = r.pop("ws", None)
         if ws is not None:
@@ -379,6 +409,9 @@ def main(argv=None):
     p.add_argument("--models", nargs="+", default=None, help="--models of the server (default all)")
     p.add_argument("--timeout", type=float, default=120.0, help="seconds a client waits at most")
     p.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    p.add_argument("--steps", type=int, default=0,
+                   help="after its page works, each client moves the t slider this many times, waiting for each "
+                        "new frame (all clients at once: the class interacting)")
     p.add_argument("--arrive-at-start", action="store_true",
                    help="open the clients as soon as the server listens, before its kernels are ready; a client "
                         "on the waiting page follows it (polls the seats, loads the page again)")
@@ -412,7 +445,8 @@ def main(argv=None):
             if a.browsers:
                 report["pages"] = browsers(port, token, a.browsers, a.timeout, REPO / "artifacts" / "demo_class")
             else:
-                rows = asyncio.run(a_class(port, token, a.students, a.timeout, follow_waiting=a.arrive_at_start))
+                rows = asyncio.run(a_class(port, token, a.students, a.timeout, follow_waiting=a.arrive_at_start,
+                                           steps=a.steps))
                 report["clients"] = [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
                                      for r in rows]
                 working = [r["working_s"] for r in rows if r["status"] == "working"]
@@ -422,6 +456,11 @@ def main(argv=None):
                 if working:
                     report["working_s"] = {"median": round(statistics.median(working), 2),
                                            "max": round(max(working), 2)}
+                steps = sorted(t for r in rows for t in r.get("step_s", []))
+                if steps:
+                    report["slider_step_s"] = {"n": len(steps), "median": round(statistics.median(steps), 3),
+                                               "p90": round(steps[int(0.9 * (len(steps) - 1))], 3),
+                                               "max": round(steps[-1], 3)}
                 waited = [r["waited_s"] for r in rows if "waited_s" in r]
                 if waited:
                     report["followed_waiting_page"] = {"n": len(waited), "max_waited_s": round(max(waited), 2)}
