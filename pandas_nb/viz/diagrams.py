@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .colors import scalars_to_rgb
-from .static import _png
+from .static import figure_png
 
 
 def part_colors(labels, names, cmap: str = "tab20", vmin=None, vmax=None) -> dict:
@@ -71,7 +71,7 @@ def part_legend(labels, names, cmap: str = "tab20", vmin=None, vmax=None, *, nco
         r, c = divmod(i, ncols)
         ax.add_patch(Rectangle((c + 0.05, top + r + 0.15), 0.22, 0.7, facecolor=rgb, edgecolor="0.3", linewidth=0.5))
         ax.text(c + 0.33, top + r + 0.5, name, fontsize=8, va="center")
-    return _png(fig, dpi)
+    return figure_png(fig, dpi)
 
 
 def plot_architecture(n: int, m: int, arch, *, n_target: int | None = None, size=(12.0, 5.6), dpi: int = 100) -> bytes:
@@ -152,4 +152,4 @@ def plot_architecture(n: int, m: int, arch, *, n_target: int | None = None, size
     link((J[0] - J[2] / 2, y3), (P[0] + P[2] / 2, y3))
     link((P[0] - P[2] / 2, y3), (X[0] + X[2] / 2, y3))
     link((S[0], y2 + 0.4), (S[0] + 1.6, y1 - 0.4), "z(S): the same encoder on S", dy=-0.05)
-    return _png(fig, dpi)
+    return figure_png(fig, dpi)

@@ -157,7 +157,8 @@ def _figure(ncols, size, dpi, background):
     return fig, axes
 
 
-def _png(fig, dpi):
+def figure_png(fig, dpi) -> bytes:
+    """PNG bytes of a matplotlib ``Figure`` made without pyplot, at ``dpi``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
@@ -190,7 +191,7 @@ def render(V, F, c=None, *, title=None, **options):
         bytes of a PNG image; show it with ``IPython.display.Image(data)``.
     """
     fig = render_figure(V, F, c, title=title, **options)
-    return _png(fig, fig.dpi)
+    return figure_png(fig, fig.dpi)
 
 
 def render_row(meshes, titles=None, ons=None, **options):
@@ -220,7 +221,7 @@ def render_row(meshes, titles=None, ons=None, **options):
         draw(ax, m[0], m[1], m[2] if len(m) == 3 else None, title=None if titles is None else titles[i],
              coloring=coloring, shading=o["shading"], view=o["view"])
     _same_scale(axes)
-    return _png(fig, pic.dpi)
+    return figure_png(fig, pic.dpi)
 
 
 def plot_curves(curves, *, size=(7.0, 3.2), dpi=100, log=True, title=None):
@@ -256,7 +257,7 @@ def plot_curves(curves, *, size=(7.0, 3.2), dpi=100, log=True, title=None):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _png(fig, dpi)
+    return figure_png(fig, dpi)
 
 
 def _field_range(values, vmin, vmax, symmetric):
@@ -397,7 +398,7 @@ def plot_lines(series, *, xlabel=None, ylabel=None, title=None, logx=False, logy
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _png(fig, dpi)
+    return figure_png(fig, dpi)
 
 
 def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=(5.0, 3.2), dpi=100, legend="best",
@@ -458,4 +459,4 @@ def plot_bars(values, *, ylabel=None, title=None, log=False, fmt="{:.3g}", size=
     ax.grid(alpha=0.3, axis="y")
     ax.margins(y=0.15)
     fig.tight_layout()
-    return _png(fig, dpi)
+    return figure_png(fig, dpi)
