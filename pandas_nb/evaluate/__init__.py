@@ -76,6 +76,8 @@ that training's metrics and the checkpoint table (:func:`recorded_metrics`) stor
 
 >>> EXPERIMENTS[:3], "full_resolution" in DEFAULT_EXPERIMENTS
 (('reconstruction', 'interpolation', 'local'), False)
+>>> [e for e in EXPERIMENTS if REGISTRY[e].track == "free"]
+['scan_reconstruction', 'scan_interpolation', 'scan_local']
 """
 
 from .cli import add_parser, run_cli
@@ -83,6 +85,7 @@ from .context import (BASELINE_METHODS, COMPANIONS, LEARNED, METRICS, REFERENCES
                       EvalSettings, Experiment, Outcome, experiment)
 from .evaluation import Evaluation, evaluate
 from .experiments import motion_segments, remeshes  # registers the experiments on registered ground truth, then
+from .free import SCAN_CORRUPTION, TRAINING_CORRUPTION, register  # the correspondence-free track, then
 from .repository import COMPANION_DIR, METRICS_TABLE, companion_checkpoints, recorded_metrics
 from .resolution import with_local_features  # full_resolution and partial_poses
 from .sheets import evaluate_full_resolution, evaluate_reconstruction, partial_pose_scores
@@ -97,5 +100,5 @@ __all__ = [
     "METRICS", "EvalSettings", "SHORT_SETTINGS", "Experiment", "experiment", "Context", "Outcome", "Evaluation",
     "evaluate", "evaluate_reconstruction", "evaluate_full_resolution", "partial_pose_scores", "COMPANION_DIR",
     "METRICS_TABLE", "companion_checkpoints", "recorded_metrics", "motion_segments", "remeshes",
-    "with_local_features", "add_parser", "run_cli",
+    "with_local_features", "add_parser", "run_cli", "SCAN_CORRUPTION", "TRAINING_CORRUPTION", "register",
 ]

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -35,7 +35,7 @@ __all__ = ["LEARNED", "BASELINE_METHODS", "REFERENCES", "COMPANIONS", "METRICS",
 
 LEARNED = ("pandas", "pandas_meanpool", "pandas_maxpool", "pandas_no_normal", "pandas_signed", "njf")
 BASELINE_METHODS = ("linear", "jacobian_interp", "arap")
-REFERENCES = ("identity", "ground_truth", "input", "vertex_blend")
+REFERENCES = ("identity", "ground_truth", "input", "vertex_blend", "registration")
 
 #: checkpoint names of a family's companions (``{family}`` is the PaNDaS checkpoint's name)
 COMPANIONS = {
@@ -85,7 +85,10 @@ class EvalSettings:
             (reconstruction, local, scan).
         n_samples: surface samples per mesh for CD and HD; sample_seed: their seed.
         max_items: if > 0, at most this many items per experiment (test poses, motions, partial
-            poses, scans): the short-run switch.
+            poses, scans) and identity: the short-run switch.
+        scan_faces: the ``remeshed/`` variant the correspondence-free targets are built on (0: the
+            dataset's first); scan_corruption: their noise, holes and misalignment
+            (:data:`pandas_nb.evaluate.free.SCAN_CORRUPTION`).
     """
 
     handle_fraction: float = 0.03
@@ -94,6 +97,8 @@ class EvalSettings:
     n_samples: int = 10000
     sample_seed: int = 0
     max_items: int = 0
+    scan_faces: int = 0
+    scan_corruption: dict = field(default_factory=lambda: dict(SCAN_CORRUPTION))
 
     @classmethod
     def for_environment(cls, environ=None) -> "EvalSettings":
@@ -107,6 +112,9 @@ class EvalSettings:
         env = os.environ if environ is None else environ
         return cls(**SHORT_SETTINGS) if env.get("PANDAS_NB_FAST", "") not in ("", "0") else cls()
 
+
+#: the corruption of the correspondence-free track's targets (see :mod:`pandas_nb.evaluate.free`)
+SCAN_CORRUPTION = {"noise": 0.003, "holes": 4, "hole_radius": 0.025, "max_angle": 35.0, "max_shift": 0.1}
 
 #: the short-run evaluation of ``PANDAS_NB_FAST=1`` (tests, CI): every experiment on at most two
 #: items, fewer surface samples and ARAP iterations
@@ -124,22 +132,27 @@ class Experiment:
     name: str
     run: Callable
     default: bool = True
+    track: str = "oracle"
 
 
 #: name -> :class:`Experiment`, in the order they run (and their records come)
 REGISTRY: dict[str, Experiment] = {}
 
 
-def experiment(name: str, default: bool = True):
+def experiment(name: str, default: bool = True, track: str = "oracle"):
     """Register the decorated function ``f(ctx: Context) -> Outcome`` as experiment ``name``.
 
     ``default=False``: the experiment runs only when it is named (``experiments=[...]``,
-    ``--experiments``).
+    ``--experiments``). ``track``: ``"free"`` (every method gets the same scan-like target, no
+    correspondences) or ``"oracle"`` (the baselines get the target in correspondence or landmarks).
     """
+    if track not in ("free", "oracle"):
+        raise ValueError(f"experiment track must be 'free' or 'oracle', got {track!r}")
+
     def register(fn):
         if name in REGISTRY:
             raise ValueError(f"experiment {name!r} is registered twice")
-        REGISTRY[name] = Experiment(name, fn, default)
+        REGISTRY[name] = Experiment(name, fn, default, track)
         return fn
 
     return register
@@ -175,10 +188,10 @@ class Outcome:
             self.add(method, row, subset)
 
 
-def records(per_method_rows: dict, experiment: str, family) -> list:
+def records(per_method_rows: dict, experiment: str, family, track: str | None = None) -> list:
     """The records of rows ``{method: [metric dict, ...]}``: one per method and metric, the mean
     over the rows that have it (non-finite values left out), with ``n``, ``units``, ``translation``
-    (:data:`METRICS`) and ``family``."""
+    (:data:`METRICS`), ``family`` and, when given, ``track``."""
     out = []
     for method, rows in per_method_rows.items():
         for metric in dict.fromkeys(k for r in rows for k in r):
@@ -187,7 +200,8 @@ def records(per_method_rows: dict, experiment: str, family) -> list:
                 continue
             units, translation = METRICS[metric]
             out.append({"method": method, "experiment": experiment, "metric": metric, "value": float(np.mean(vals)),
-                        "n": len(vals), "units": units, "translation": translation, "family": family})
+                        "n": len(vals), "units": units, "translation": translation, "family": family,
+                        **({} if track is None else {"track": track})})
     return out
 
 
@@ -287,6 +301,8 @@ class Context:
         self.identities = [(k, int(src)) for k, src in enumerate(ds.sources)]
         self.test = self.take(int(i) for i in ds.split("test")) if "test" in ds.meta.get("splits", {}) else []
         self.timing: dict = {}
+        #: what experiments share besides the decoders (targets, registrations), by key
+        self.cache: dict = {}
         self._decoders: dict = {}
         #: (method, segment) -> decoded in-between frames, shared by the experiments that score them
         self.in_between: dict = {}

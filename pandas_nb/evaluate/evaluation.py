@@ -7,6 +7,8 @@ import os
 import time
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from ..baselines import handle_count
 from .context import BASELINE_METHODS, LEARNED, REFERENCES, REGISTRY, Context, EvalSettings, records
 
@@ -17,8 +19,10 @@ __all__ = ["Evaluation", "evaluate", "load_models"]
 class Evaluation:
     """What :func:`evaluate` returns: ``results`` and ``details`` (lists of records), ``settings``,
     ``timing`` (seconds per experiment and method), ``summaries`` (experiment -> method -> the
-    score sheet of the experiments that keep one) and, when asked, ``examples``: experiment ->
-    dict with the shapes to draw (not written to JSON)."""
+    score sheet of the experiments that keep one), ``items`` (experiment -> method -> ``{"subset":
+    [...], metric: [value per item, nan where absent]}``, what the bootstrap intervals of
+    ``tools/results.py`` resample) and, when asked, ``examples``: experiment -> dict with the
+    shapes to draw (not written to JSON)."""
 
     results: list
     details: list
@@ -26,10 +30,12 @@ class Evaluation:
     timing: dict
     examples: dict = field(default_factory=dict)
     summaries: dict = field(default_factory=dict)
+    items: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         """The JSON document (without the examples; ``summaries`` when an experiment kept one)."""
-        doc = {"results": self.results, "details": self.details, "settings": self.settings, "timing": self.timing}
+        doc = {"results": self.results, "details": self.details, "settings": self.settings, "timing": self.timing,
+               "items": self.items}
         if self.summaries:
             doc["summaries"] = self.summaries
         return doc
@@ -40,6 +46,10 @@ class Evaluation:
             if (r["method"], r["experiment"], r["metric"]) == (method, experiment, metric):
                 return r["value"]
         raise KeyError((method, experiment, metric))
+
+
+def _finite_or_none(v):
+    return float(v) if v is not None and np.isfinite(v) else None
 
 
 def load_models(models: dict, wants) -> tuple[dict, dict]:
@@ -113,7 +123,7 @@ def evaluate(models: dict, data, experiments=None, methods=None, settings: EvalS
     wanted = None if methods is None else set(methods)
     loaded, ck_info = load_models(models, lambda m: wanted is None or m in wanted)
     ctx = Context(ds, loaded, methods, s)
-    results, details, skipped, examples, summaries = [], [], {}, {}, {}
+    results, details, skipped, examples, summaries, items = [], [], {}, {}, {}, {}
     with torch.no_grad():
         for exp in (e for e in REGISTRY.values() if e.name in experiments):
             t0 = time.perf_counter()
@@ -121,12 +131,15 @@ def evaluate(models: dict, data, experiments=None, methods=None, settings: EvalS
             if out.skipped is not None:
                 skipped[exp.name] = out.skipped
             else:
-                results.extend(records(out.rows, exp.name, ds.family))
+                results.extend(records(out.rows, exp.name, ds.family, exp.track))
+                items[exp.name] = {}
                 for method, rows in out.rows.items():
                     subsets = out.subsets[method]
                     for sub in dict.fromkeys(subsets):
                         chosen = {method: [r for r, k in zip(rows, subsets) if k == sub]}
-                        details.extend({**rec, "subset": sub} for rec in records(chosen, exp.name, ds.family))
+                        details.extend({**rec, "subset": sub} for rec in records(chosen, exp.name, ds.family, exp.track))
+                    items[exp.name][method] = {"subset": list(subsets), **{
+                        m: [_finite_or_none(r.get(m)) for r in rows] for m in dict.fromkeys(k for r in rows for k in r)}}
                 if out.example is not None:
                     examples[exp.name] = out.example
                 if out.summaries:
@@ -148,4 +161,6 @@ def evaluate(models: dict, data, experiments=None, methods=None, settings: EvalS
         "baselines": ctx.baselines,
         "skipped": skipped,
     }
-    return Evaluation(results, details, settings_out, ctx.timing, examples if keep_examples else {}, summaries)
+    settings_out["tracks"] = {e: REGISTRY[e].track for e in experiments}
+    settings_out["holdout_identities"] = list(ds.holdout_identities)
+    return Evaluation(results, details, settings_out, ctx.timing, examples if keep_examples else {}, summaries, items)

@@ -16,12 +16,12 @@ import numpy as np
 
 from .. import metrics as M
 from ..baselines import ARAPInterpolation, BaselineInterpolator, farthest_point_samples, handle_count
-from ..masks import vertex_to_face_mask
+from ..masks import mask_from_parts, vertex_to_face_mask
 from ..poisson import untouched_vertices
 from .context import Context, Outcome, centroid_aligned, experiment
 
 __all__ = ["motion_segments", "remeshes", "Segment", "motion_problems", "in_between_frames", "reconstruction",
-           "interpolation", "local", "scan", "remesh_code", "normal_ablation"]
+           "interpolation", "local", "local_binary", "scan", "remesh_code", "normal_ablation"]
 
 
 def motion_segments(params, rtol: float = 1e-6) -> list[tuple[int, int]]:
@@ -162,27 +162,31 @@ def interpolation(ctx: Context) -> Outcome:
     return out
 
 
-@experiment("local")
-def local(ctx: Context) -> Outcome:
-    """The dataset's ground-truth partial poses, under the mask of the moved parts."""
+def _local(ctx: Context, binary: bool, experiment_name: str) -> Outcome:
     ds, F, out = ctx.ds, ctx.F, Outcome()
     partials = ctx.take((k, src, item) for k, src in ctx.identities for item in ds.partials_of(k))
     if not partials:
         return Outcome.skip("the dataset has no ground-truth partial poses")
+    if binary and ds.labels is None:
+        return Outcome.skip("the dataset has no part labels for the binary masks")
     for k, src, item in partials:
         S, T, GT = ds.V[src], ds.V[int(item["pose_index"])], item["V"]
-        mask = vertex_to_face_mask(F, np.clip(item["mask"], 0.0, 1.0), rule="mean")
+        if binary:
+            mask = mask_from_parts(F, ds.labels, list(item.get("affected_parts") or item["parts"]),
+                                   part_names=ds.part_names, rule="min")
+        else:
+            mask = vertex_to_face_mask(F, np.clip(item["mask"], 0.0, 1.0), rule="mean")
         inside = ~untouched_vertices(F, mask > 0, ctx.n)
         sub = ctx.tag("+".join(item.get("parts") or [item["name"]]), k)
         preds = {}
         for name, L in ctx.learned(src).items():
             t0 = time.perf_counter()
             preds[name] = L.decode(L.codes([(T, F)]), mask=mask)[0]
-            ctx.clock("local", name, t0)
+            ctx.clock(experiment_name, name, t0)
         for base in ctx.baselines:
             t0 = time.perf_counter()
             preds[base] = BaselineInterpolator(base, S, T, F, mask=mask, **ctx.arap_options).frame(1.0)
-            ctx.clock("local", base, t0)
+            ctx.clock(experiment_name, base, t0)
         if ctx.wants("identity"):
             preds["identity"] = S
         for name, X in preds.items():
@@ -193,6 +197,20 @@ def local(ctx: Context) -> Outcome:
         if out.example is None:
             out.example = {"item": item["name"], "mask": mask, "target": T, "ground_truth": GT, "methods": preds}
     return out
+
+
+@experiment("local")
+def local(ctx: Context) -> Outcome:
+    """The dataset's ground-truth partial poses, under the soft mask of the moved parts (their
+    skinning weight carried to faces)."""
+    return _local(ctx, binary=False, experiment_name="local")
+
+
+@experiment("local_binary")
+def local_binary(ctx: Context) -> Outcome:
+    """The dataset's ground-truth partial poses, under the binary mask of the moved parts (the
+    faces whose three vertices are labelled with one of them: what a user paints)."""
+    return _local(ctx, binary=True, experiment_name="local_binary")
 
 
 @experiment("scan")
