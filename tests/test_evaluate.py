@@ -34,12 +34,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def hand_data(tmp_path_factory):
-    """A small data_synth hand: 16 poses (2 test), 5 frames per motion, partial poses, one scan."""
+    """A small data_synth hand: 16 poses (2 test), 5 frames per motion, partial poses, one scan, a
+    remeshed variant (the correspondence-free track's targets)."""
     from data_synth.dataset import make_dataset
 
     out = tmp_path_factory.mktemp("hand") / "data"
     make_dataset("hand", 16, 0, str(out), faces=SMALL_FACES["hand"], frames=5, n_scans=1, n_partial_targets=1,
-                 progress=False)
+                 remeshed_faces=[1200], progress=False)
     return load_dataset(out)
 
 
@@ -70,7 +71,17 @@ def test_every_experiment_reports_its_methods_with_units_and_translation(result)
     assert by_exp["scan"] == {"pandas", "njf", "pandas_no_normal", "arap", "identity", "input"}
     assert by_exp["remesh_code"] == {"pandas", "njf", "pandas_no_normal"}
     assert by_exp["normal_ablation"] == {"pandas", "pandas_no_normal"}
-    json.dumps(result.to_json())                                  # JSON-able
+    assert by_exp["local_binary"] == by_exp["local"]
+    assert by_exp["scan_reconstruction"] == {"pandas", "njf", "pandas_no_normal", "registration", "arap", "identity",
+                                             "input"}
+    assert by_exp["scan_interpolation"] == {"pandas", "njf", "pandas_no_normal", "linear", "jacobian_interp", "arap"}
+    assert by_exp["scan_local"] == by_exp["local"]
+    tracks = {r["experiment"]: r["track"] for r in result.results}
+    assert {e for e, t in tracks.items() if t == "free"} == {"scan_reconstruction", "scan_interpolation", "scan_local"}
+    items = result.items["scan_local"]["pandas"]
+    assert len(items["subset"]) == len(items["rms_over_diag_as_solved"]) == _records(
+        result, "scan_local", "rms_over_diag_as_solved")["pandas"]["n"]
+    json.dumps(result.to_json(), allow_nan=False)                 # JSON-able (no NaN)
 
 
 def test_reconstruction_and_scan_records_equal_a_direct_computation(hand_data, result):
@@ -213,3 +224,42 @@ def test_each_identity_is_scored_on_its_own_source(tmp_path):
         assert np.mean(got) == pytest.approx(expected, rel=1e-12) and len(got) == len(items) == 3
     subsets = {d["subset"] for d in ev.details if d["experiment"] == "reconstruction"}
     assert subsets == {f"test@id{ds.identity_of(i)}" for i in ds.split("test")}
+
+
+def test_correspondence_free_targets_differ_from_training_and_the_baselines_see_only_them(hand_data, result):
+    """The scan-like target is in its own frame, of another density, corrupted otherwise than in
+    training; ``registration`` is the source registered onto the ICP-aligned target, no ground truth."""
+    from pandas_nb.config import TrainConfig
+    from pandas_nb.evaluate import SCAN_CORRUPTION, TRAINING_CORRUPTION, register
+    from pandas_nb.evaluate.free import FreeTarget, item_seed
+
+    tc = TrainConfig()
+    assert (tc.augment_noise, tc.augment_holes, tc.augment_hole_radius) == tuple(
+        TRAINING_CORRUPTION[k] for k in ("noise", "holes", "hole_radius"))
+    assert all(SCAN_CORRUPTION[k] != TRAINING_CORRUPTION[k] for k in SCAN_CORRUPTION)
+    from pandas_nb.augment import Triangulation
+
+    ds, F, S = hand_data, hand_data.F, hand_data.source
+    rem = ds.remeshed[1200]
+    c = SCAN_CORRUPTION
+    tri = Triangulation.from_mesh(S, F, rem.V[int(np.flatnonzero(rem.pose_index == ds.sources[0])[0])], rem.F,
+                                  holes=c["holes"], hole_radius=c["hole_radius"], noise=c["noise"])
+    i = int(ds.split("test")[0])
+    tg = FreeTarget(tri, ds.V[i], F, S, item_seed(0, 0, i), c)
+    assert len(tg.V) != len(S) and tg.alignment.angle_degrees > 1.0
+    # ICP brings it onto the source (the input every method gets), closer than its own frame
+    assert M.chamfer(tg.aligned, tg.F, S, F) < M.chamfer(tg.V, tg.F, S, F)
+    R = register(S, F, tg.aligned, tg.F)
+    want = M.rms_over_diag(R, ds.V[i])
+    got = [v for v, sub in zip(result.items["scan_reconstruction"]["registration"]["rms_over_diag_as_solved"],
+                               result.items["scan_reconstruction"]["registration"]["subset"])]
+    assert got[0] == pytest.approx(want, rel=1e-9)
+
+
+def test_binary_local_masks_are_the_painted_parts(hand_data, result):
+    ex = result.examples["local_binary"]
+    assert set(np.unique(ex["mask"])) == {0.0, 1.0}
+    loc = _records(result, "local_binary", "locality")
+    assert loc["linear"]["value"] == 0.0 and loc["arap"]["value"] == 0.0
+    ex = result.examples["scan_local"]
+    assert set(np.unique(ex["mask"])) == {0.0, 1.0}
