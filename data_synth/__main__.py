@@ -6,7 +6,8 @@ import argparse
 import sys
 
 # options that only the procedural families take, with the keyword of make_dataset they set
-_PROCEDURAL_OPTIONS = {"faces": "faces", "frames": "frames", "scans": "n_scans", "identities": "identities",
+_PROCEDURAL_OPTIONS = {"faces": "faces", "frames": "frames", "scans": "n_scans", "partial_targets": "n_partial_targets",
+                       "identities": "identities",
                        "holdout_identities": "holdout_identities", "holdout_poses": "holdout_poses",
                        "remeshed_faces": "remeshed_faces"}
 
@@ -28,6 +29,8 @@ def main(argv=None):
     mk.add_argument("--faces", type=int, default=None, help="template face count (default: the family's)")
     mk.add_argument("--frames", type=int, default=None, help="frames per named motion (default 9)")
     mk.add_argument("--scans", type=int, default=None, help="scans of test poses per identity (default 4)")
+    mk.add_argument("--partial-targets", type=int, default=None,
+                    help="test poses per identity whose partial poses are stored (default 2)")
     mk.add_argument("--identities", type=int, default=None,
                     help="number of training identities, each with its rest pose as a source (default 1)")
     mk.add_argument("--holdout-identities", type=int, default=None, metavar="H",

@@ -15,12 +15,13 @@ from pandas_nb.nn.njf import NJF
 
 @pytest.fixture(scope="module")
 def hand_data(tmp_path_factory):
-    """A small data_synth hand: 16 poses (2 test), 5 frames per motion, partial poses, one scan."""
+    """A small data_synth hand: 16 poses (2 test), 5 frames per motion, partial poses, one scan, a
+    held-out identity, a remeshed variant."""
     from data_synth.dataset import make_dataset
 
     out = tmp_path_factory.mktemp("hand") / "data"
     make_dataset("hand", 16, 0, str(out), faces=SMALL_FACES["hand"], frames=5, n_scans=1, n_partial_targets=1,
-                 progress=False)
+                 holdout_identities=1, holdout_poses=2, remeshed_faces=[1200], progress=False)
     return load_dataset(out)
 
 
@@ -39,7 +40,9 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     (ck / "hand_odd.pt").unlink()
     work = tmp_path / "work"
     shutil.copytree(hand_data.path, work / "hand-eval")
-    assert dataset_command("hand", work / "hand-eval")[-8:-2] == ["hand", "--n", "40", "--seed", "1", "--out"]
+    cmd = dataset_command("hand", work / "hand-eval")
+    assert cmd[cmd.index("--n") + 1] == "120" and cmd[cmd.index("--remeshed-faces") + 1] == "2000"
+    assert cmd[cmd.index("--holdout-identities") + 1] == "2"
     with pytest.raises(ValueError, match="no evaluation dataset"):
         dataset_command("my_meshes", work / "x", ck)
     (ck / "metrics.json").write_text(json.dumps({"my_meshes": {"dataset_command": "python -m my_tool --out DIR"}}))
@@ -48,12 +51,19 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     page = build(tmp_path / "docs" / "results.md", ck, work=work, progress=False,
                  settings=EvalSettings(n_samples=300, arap_iters=5, arap_steps=2, max_items=2))
     text = page.read_text()
-    for section in ("## Headline", "## reconstruction", "## interpolation", "## local", "## scan", "## remesh_code",
-                    "## Exact by construction", "## Where PaNDaS loses", "## Beside the paper's claims"):
+    for section in ("## Headline: correspondence-free track", "## Headline: oracle track", "## scan_reconstruction",
+                    "## scan_interpolation", "## scan_local", "## reconstruction (oracle)", "## interpolation",
+                    "## local_binary", "## local (oracle)", "## scan (oracle)", "## remesh_code",
+                    "## Exact by construction", "## Where PaNDaS loses", "## The paper's claims",
+                    "## Known limitations"):
         assert section in text
     assert "`njf` njf_hand.pt" in text and "| `arap` |" in text
-    assert "*holistic interpolation: PaNDaS is more accurate than NJF* — hand: " in text
+    assert "`jacobian_interp` (exact by construction)" in text
+    claims = [line for line in text.splitlines() if line.startswith("| holistic interpolation toward a scan")]
+    assert claims and all(line.rstrip(" |").endswith(("**holds**", "**tie**", "**fails**")) for line in claims)
+    assert "training identities | held-out identities" in text
     figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
-    assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code"))
+    assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code",
+                                                        "scan_local"))
     doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
     assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}

@@ -36,32 +36,83 @@ from pandas_nb.dataset import load_dataset
 from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, DEFAULT_EXPERIMENTS, EvalSettings, companion_checkpoints,
                                 evaluate, recorded_metrics)
 
-__all__ = ["EVAL_DATA", "ORDER", "COLUMNS", "families", "dataset_command", "max_turn", "build", "main"]
+__all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families", "dataset_command", "max_turn",
+           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "main"]
 
-#: the fresh evaluation dataset of a data_synth family
-EVAL_DATA = {"n": 40, "seed": 1}
+#: the fresh evaluation dataset of a data_synth family: a seed the shipped models never saw, the
+#: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
+#: poses each; 12 scans and the partial poses of 4 test poses per identity
+EVAL_DATA = {"n": 120, "seed": 1, "holdout_identities": 2, "holdout_poses": 12, "scans": 12, "partial_targets": 4}
+#: the remeshed variant the correspondence-free targets are built on (a density no training used:
+#: the hand trained on its 1250- and 2500-face variants, body and face on their own meshes)
+EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
+#: families whose ground truth makes an oracle baseline exact by construction (docs/data_synth.md):
+#: rigidly skinned parts on straight joint-angle paths (Jacobian interpolation), linear displacement
+#: fields or vertex blends (linear)
+EXACT_BY_CONSTRUCTION = {"hand": ("jacobian_interp",), "body": ("jacobian_interp",), "face": ("linear",),
+                         "ict_face": ("linear",)}
+#: bootstrap of the mean over items: resamples, seed, level
+BOOTSTRAP = {"n": 2000, "seed": 0, "level": 0.95}
 #: families that `python -m data_synth make` generates
 SYNTHETIC = ("hand", "body", "face", "ict_face")
 
 #: row order of the tables
 ORDER = ("pandas", "pandas_signed", "pandas_meanpool", "pandas_maxpool", "pandas_no_normal", "njf",
-         "jacobian_interp", "linear", "arap", "identity", "ground_truth", "input")
+         "jacobian_interp", "linear", "arap", "registration", "identity", "ground_truth", "input")
 
 _PERCENT = {"rms_over_diag", "rms_over_diag_as_solved", "chamfer", "chamfer_as_solved", "hausdorff",
             "hausdorff_as_solved", "edge_distortion", "area_distortion"}
 
 #: columns of each experiment's table
 COLUMNS = {
-    "reconstruction": ("rms_over_diag", "rms_over_diag_as_solved", "mse", "cosd", "chamfer", "hausdorff"),
-    "interpolation": ("rms_over_diag", "rms_over_diag_as_solved", "mse", "cosd", "edge_distortion", "area_distortion"),
-    "local": ("rms_over_diag", "rms_over_diag_as_solved", "mse", "cosd", "locality"),
-    "scan": ("chamfer", "hausdorff", "chamfer_as_solved", "hausdorff_as_solved", "rms_over_diag", "cosd"),
+    "scan_reconstruction": ("rms_over_diag_as_solved", "rms_over_diag", "chamfer_as_solved", "hausdorff_as_solved",
+                            "chamfer", "hausdorff", "cosd"),
+    "scan_interpolation": ("rms_over_diag_as_solved", "rms_over_diag", "cosd", "edge_distortion", "area_distortion"),
+    "scan_local": ("rms_over_diag_as_solved", "rms_over_diag", "chamfer_as_solved", "hausdorff_as_solved", "cosd",
+                   "locality"),
+    "reconstruction": ("rms_over_diag_as_solved", "rms_over_diag", "mse_as_solved", "cosd", "chamfer_as_solved",
+                       "hausdorff_as_solved", "chamfer", "hausdorff"),
+    "interpolation": ("rms_over_diag_as_solved", "rms_over_diag", "mse_as_solved", "cosd", "edge_distortion",
+                      "area_distortion"),
+    "local_binary": ("rms_over_diag_as_solved", "rms_over_diag", "mse_as_solved", "cosd", "locality"),
+    "local": ("rms_over_diag_as_solved", "rms_over_diag", "mse_as_solved", "cosd", "locality"),
+    "scan": ("chamfer_as_solved", "hausdorff_as_solved", "chamfer", "hausdorff", "rms_over_diag_as_solved",
+             "rms_over_diag", "cosd"),
     "remesh_code": ("code_ratio", "rms_over_diag"),
     "normal_ablation": ("cosd", "normal_angle", "rms_over_diag"),
 }
 
+#: the metric each experiment's interval and verdicts are on (the primary number: as solved)
+PRIMARY = {"scan_reconstruction": "rms_over_diag_as_solved", "scan_interpolation": "rms_over_diag_as_solved",
+           "scan_local": "rms_over_diag_as_solved", "reconstruction": "rms_over_diag_as_solved",
+           "interpolation": "rms_over_diag_as_solved", "local_binary": "rms_over_diag_as_solved",
+           "local": "rms_over_diag_as_solved", "scan": "chamfer_as_solved", "remesh_code": "code_ratio",
+           "normal_ablation": "cosd"}
+
+#: the track of each experiment as the page orders it
+TRACKS = {"free": ("scan_reconstruction", "scan_interpolation", "scan_local"),
+          "oracle": ("reconstruction", "interpolation", "local_binary", "local", "scan", "remesh_code",
+                     "normal_ablation")}
+
 #: what each experiment measures, printed under its heading
 EXPLAIN = {
+    "scan_reconstruction": "Correspondence-free. Each test pose of every identity as a scan-like target in its own "
+                           "frame (see the track's description); learned models decode the code of the ICP-aligned "
+                           "target on the rest pose; `registration` is the rest pose registered onto the aligned "
+                           "target by trimesh's `nricp_sumner` (what `linear` and `jacobian_interp` return at t = 1); "
+                           "`arap` reaches the registered target from sparse handles; `input`: the aligned target "
+                           "itself.",
+    "scan_interpolation": "Correspondence-free. Every linear run a..b of every named motion: the source mesh is frame a, "
+                          "the target a scan-like copy of frame b in its own frame; learned models decode "
+                          "`(1 - t) z_A + t z_scan` on the rest pose, the baselines go from frame a toward frame a "
+                          "registered onto the aligned scan (`nricp_sumner`). Inner frames against the generator's.",
+    "scan_local": "Correspondence-free, the paper's scan local interpolation. Each partial pose: a masked edit of the "
+                  "rest pose toward a scan-like copy of the full pose, under the binary mask of the named parts; "
+                  "baselines (masked linear, masked Jacobian, local ARAP) toward the rest pose registered onto the "
+                  "aligned scan. Against the partial pose (RMS/diag) and its surface (CD, HD).",
+    "local_binary": "Oracle (the full target given in correspondence). The partial poses under the binary mask of "
+                    "the named parts (faces whose three vertices are labelled with one of them: what a user "
+                    "paints); the primary local row. The soft mask is the `local` section.",
     "reconstruction": "The test poses decoded from their codes (learned models) or reached by ARAP from "
                       "sparse handles on the target; `linear` and `jacobian_interp` would return the target.",
     "interpolation": "Every in-between frame of every named motion, against the generator's frames: each run "
@@ -69,15 +120,17 @@ EXPLAIN = {
                      "first to its last frame. Learned models decode `(1 - t) z_A + t z_B` on the rest pose; "
                      "the baselines deform A towards B. Edge and area change are against the rest pose "
                      "(`ground_truth`: the generator's own).",
-    "local": "The dataset's ground-truth partial poses: the target is the full pose, the mask is the moved "
-             "parts' skinning weight carried to faces, the result is compared with the partial pose. The "
+    "local": "Oracle, the second local row: the dataset's ground-truth partial poses with the soft mask (the moved "
+             "parts' skinning weight carried to faces), the target the full pose given in correspondence; the result "
+             "is compared with the partial pose. The "
              "partial pose keeps the parents of the moved parts at rest, while in the full target the region "
              "also carries its parents' motion (a finger, the wrist's): every method transfers the region as "
              "the target has it and pays for that difference, which is why doing nothing (`identity`) can "
              "score better on a part whose parent moves a lot.",
-    "scan": "The dataset's scans (another meshing of the posed surface with noise and holes, aligned back with "
-            "their stored rigid map) as targets, scored by CD and HD to the true posed surface (`input`: the "
-            "scan itself). ARAP gets landmarks, which the learned models do not.",
+    "scan": "Oracle. The dataset's scans (another meshing of the posed surface with noise and holes: the corruption "
+            "the training saw), aligned back with their stored rigid map (an oracle alignment), as targets, scored "
+            "by CD and HD to the true posed surface (`input`: the scan itself). ARAP gets oracle landmarks: its "
+            "handles go to the scan points closest to their true positions, which the learned models do not get.",
     "remesh_code": "Code change from remeshing a test pose over the mean code change between test poses "
                    "(`subdivided`: libigl's midpoint upsample; `remeshed`: upsampled and decimated back to the "
                    "same face count; `scan`: the pose's scan), and the RMS/diag of the decode of the "
@@ -91,6 +144,7 @@ _HEADER = {
     "chamfer": "CD/diag", "hausdorff": "HD/diag", "chamfer_as_solved": "CD/diag as solved",
     "hausdorff_as_solved": "HD/diag as solved", "edge_distortion": "edge change", "area_distortion": "area change",
     "locality": "locality", "code_ratio": "code ratio", "normal_angle": "normal angle (deg)",
+    "mse_as_solved": "MSE as solved",
 }
 
 
@@ -115,8 +169,14 @@ def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_D
     Raises:
         ValueError: a family that is neither a data_synth family nor recorded with a dataset command.
     """
-    if family in SYNTHETIC:
+    if family in EVAL_REMESH:
+        e = EVAL_DATA
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(n), "--seed", str(seed),
+                "--holdout-identities", str(e["holdout_identities"]), "--holdout-poses", str(e["holdout_poses"]),
+                "--scans", str(e["scans"]), "--partial-targets", str(e["partial_targets"]),
+                "--remeshed-faces", str(EVAL_REMESH[family]), "--out", str(out), "--quiet"]
+    if family in SYNTHETIC:
+        return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", "40", "--seed", str(seed),
                 "--out", str(out), "--quiet"]
     table = None if checkpoint_dir is None else Path(checkpoint_dir) / "metrics.json"
     try:
@@ -137,7 +197,7 @@ def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_D
 def _fmt(metric: str, v: float) -> str:
     if metric in _PERCENT:
         return f"{100 * v:.2f}%"
-    if metric == "mse":
+    if metric in ("mse", "mse_as_solved"):
         return f"{v:.2e}"
     if metric == "normal_angle":
         return f"{v:.2f}"
@@ -151,13 +211,22 @@ def _by(records):
     return out
 
 
-def _table(rows: dict, columns, first="method") -> list[str]:
+def _table(rows: dict, columns, first="method", interval=None, exact=()) -> list[str]:
+    """A markdown table of ``rows`` (method -> metric -> value); ``interval``: ``(metric, method ->
+    bootstrap interval)`` adds a column with the 95% interval of that metric; methods in ``exact``
+    are labelled "exact by construction"."""
     cols = [c for c in columns if any(c in v for v in rows.values())]
-    lines = ["| " + " | ".join([first] + [_HEADER.get(c, c) for c in cols]) + " |",
-             "| " + " | ".join(["---"] + ["---:"] * len(cols)) + " |"]
+    extra = [] if interval is None else [f"{_HEADER[interval[0]]} 95% interval"]
+    lines = ["| " + " | ".join([first] + [_HEADER.get(c, c) for c in cols] + extra) + " |",
+             "| " + " | ".join(["---"] + ["---:"] * (len(cols) + len(extra))) + " |"]
     for name in [m for m in ORDER if m in rows] + sorted(set(rows) - set(ORDER)):
         v = rows[name]
-        lines.append("| " + " | ".join([f"`{name}`"] + [_fmt(c, v[c]) if c in v else "" for c in cols]) + " |")
+        label = f"`{name}`" + (" (exact by construction)" if name in exact else "")
+        cells = [_fmt(c, v[c]) if c in v else "" for c in cols]
+        if interval is not None:
+            c = interval[1].get(name)
+            cells.append("" if c is None else f"[{_fmt(interval[0], c[1])}, {_fmt(interval[0], c[2])}] (n = {c[3]})")
+        lines.append("| " + " | ".join([label] + cells) + " |")
     return lines
 
 
@@ -272,6 +341,23 @@ def _figures(family: str, ev, F, folder: Path) -> dict:
         _grid(panels, folder / name, min(len(panels), 5), title=f"{family}: partial pose '{e['item']}', colour = "
               f"vertex error as solved (0 to {vmax:.3g})", vmax=vmax)
         out["local"] = name
+    if ex.get("scan_local"):
+        e = ex["scan_local"]
+        GT = e["ground_truth"]
+        Vs, Fs = e["scan"]
+        methods = [m for m in _methods_in(e["methods"])]
+        errs = {m: np.linalg.norm(e["methods"][m] - GT, axis=1) for m in methods}
+        vmax = float(np.percentile(np.concatenate(list(errs.values())), 99))
+        from pandas_nb.baselines import vertex_weights
+
+        w = vertex_weights(F, e["mask"], len(GT))[:, None]
+        mask_rgb = (1 - w) * np.array([0.92, 0.9, 0.82]) + w * np.array([0.25, 0.45, 0.9])
+        panels = [(Vs, Fs, None, "scan, own frame"), (GT, F, mask_rgb, "truth (blue: mask)")]
+        panels += [(e["methods"][m], F, errs[m], m) for m in methods]
+        name = f"{family}_scan_local.png"
+        _grid(panels, folder / name, min(len(panels), 5), title=f"{family}: masked edit '{e['item']}' toward a scan in "
+              f"its own frame, colour = vertex error as solved (0 to {vmax:.3g})", vmax=vmax)
+        out["scan_local"] = name
     if ex.get("scan"):
         e = ex["scan"]
         GT = e["ground_truth"]
@@ -314,6 +400,134 @@ def _figures(family: str, ev, F, folder: Path) -> dict:
     return out
 
 
+# ------------------------------------------------------------------------------ intervals
+
+
+def bootstrap_interval(values, n: int = BOOTSTRAP["n"], seed: int = BOOTSTRAP["seed"],
+                       level: float = BOOTSTRAP["level"]):
+    """``(mean, low, high, count)`` of the finite ``values``: the mean and its percentile bootstrap
+    interval (``n`` resamples of the items with replacement, ``seed``), or ``None`` without values.
+
+    >>> m, lo, hi, k = bootstrap_interval([1.0, 2.0, 3.0, 4.0])
+    >>> m, k, lo < m < hi
+    (2.5, 4, True)
+    """
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+    if v.size == 0:
+        return None
+    means = v[np.random.default_rng(seed).integers(0, v.size, (int(n), v.size))].mean(1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(v.mean()), float(lo), float(hi), int(v.size)
+
+
+def verdict(ours, theirs) -> str:
+    """``"holds"`` when the interval ``ours`` lies below ``theirs`` (lower is better), ``"fails"``
+    when it lies above, ``"tie"`` when they overlap (``(mean, low, high, ...)`` each).
+
+    >>> verdict((1, 0.9, 1.1), (2, 1.8, 2.2)), verdict((2, 1.8, 2.2), (1, 0.9, 1.1)), verdict((1, 0.8, 1.3), (1.2, 1.1, 1.4))
+    ('holds', 'fails', 'tie')
+    """
+    if ours[2] < theirs[1]:
+        return "holds"
+    if theirs[2] < ours[1]:
+        return "fails"
+    return "tie"
+
+
+def _group_of(subset: str, holdout) -> str:
+    k = int(subset.rsplit("@id", 1)[1]) if "@id" in subset else 0
+    return "held-out" if k in holdout else "training"
+
+
+def item_values(ev, experiment: str, method: str, metric: str, group: str | None = None, subset=None) -> list:
+    """Per-item values of one method and metric in an evaluation's ``items``, optionally only of
+    identity ``group`` (``"training"`` or ``"held-out"``) or of the subsets ``subset(name) -> bool``."""
+    it = (ev.items if hasattr(ev, "items") else ev["items"]).get(experiment, {}).get(method)
+    if not it or metric not in it:
+        return []
+    holdout = set((ev.settings if hasattr(ev, "settings") else ev["settings"]).get("holdout_identities", []))
+    return [v for v, sub in zip(it[metric], it["subset"]) if v is not None
+            and (group is None or _group_of(sub, holdout) == group) and (subset is None or subset(sub))]
+
+
+def _ci(ev, exp, method, metric, group=None, subset=None):
+    return bootstrap_interval(item_values(ev, exp, method, metric, group, subset))
+
+
+def _fmt_ci(metric, c) -> str:
+    return "" if c is None else f"{_fmt(metric, c[0])} [{_fmt(metric, c[1])}, {_fmt(metric, c[2])}]"
+
+
+#: the paper's comparisons (Besnier et al., CVPR 2026): (claim, experiment, metric, other method,
+#: subset rule); the subset rule ``"largest turn"`` keeps the motion with the largest turn
+CLAIMS = (
+    ("holistic interpolation toward a scan: PaNDaS beats NJF", "scan_interpolation", "rms_over_diag_as_solved",
+     "njf", None),
+    ("holistic interpolation (oracle: registered targets): PaNDaS beats NJF", "interpolation",
+     "rms_over_diag_as_solved", "njf", None),
+    ("large motions (the motion with the largest turn), toward a scan: PaNDaS beats NJF", "scan_interpolation",
+     "rms_over_diag_as_solved", "njf", "largest turn"),
+    ("large motions, toward a scan: PaNDaS beats Jacobian interpolation on the registered scan", "scan_interpolation",
+     "rms_over_diag_as_solved", "jacobian_interp", "largest turn"),
+    ("local interpolation toward a scan: PaNDaS beats local ARAP", "scan_local", "rms_over_diag_as_solved", "arap",
+     None),
+    ("local interpolation (oracle target, binary mask): PaNDaS beats local ARAP", "local_binary",
+     "rms_over_diag_as_solved", "arap", None),
+    ("scan local interpolation, CD: PaNDaS beats NJF", "scan_local", "chamfer_as_solved", "njf", None),
+    ("scan local interpolation, CD: PaNDaS beats ARAP", "scan_local", "chamfer_as_solved", "arap", None),
+    ("scan local interpolation, HD: PaNDaS beats NJF", "scan_local", "hausdorff_as_solved", "njf", None),
+    ("scan local interpolation, HD: PaNDaS beats ARAP", "scan_local", "hausdorff_as_solved", "arap", None),
+    ("the normal term improves the normals of in-between frames (cosd)", "normal_ablation", "cosd",
+     "pandas_no_normal", None),
+    ("the spectral aggregator is more robust to remeshing than mean pooling", "remesh_code", "code_ratio",
+     "pandas_meanpool", "by kind"),
+    ("the spectral aggregator is more robust to remeshing than max pooling", "remesh_code", "code_ratio",
+     "pandas_maxpool", "by kind"),
+)
+
+
+def claims_table(evals: dict, turns: dict) -> list[str]:
+    """The claims table: one row per claim, family and subset, PaNDaS and the other method with
+    their 95% intervals and the verdict of :func:`verdict` (computed here, never written by hand)."""
+    L = ["| claim | family | items | PaNDaS | other | verdict |", "| --- | --- | --- | ---: | ---: | --- |"]
+    for text, exp, metric, other, rule in CLAIMS:
+        for fam, ev in evals.items():
+            subsets = [("all", None)]
+            if rule == "largest turn":
+                t = turns.get(fam, {})
+                if not t:
+                    continue
+                big = max(t, key=t.get)
+                subsets = [(f"{big} ({t[big]:.0f} deg)", lambda sub, big=big: sub.split("@")[0] == big)]
+            elif rule == "by kind":
+                kinds = list(dict.fromkeys(ev.items.get(exp, {}).get("pandas", {}).get("subset", [])))
+                subsets += [(k, lambda sub, k=k: sub == k) for k in kinds]
+            for label, sel in subsets:
+                a, b = _ci(ev, exp, "pandas", metric, subset=sel), _ci(ev, exp, other, metric, subset=sel)
+                if a is None or b is None:
+                    continue
+                L.append(f"| {text} ({_HEADER[metric]}) | {fam} | {label}, n = {a[3]} | {_fmt_ci(metric, a)} | "
+                         f"`{other}` {_fmt_ci(metric, b)} | **{verdict(a, b)}** |")
+    return L
+
+
+def _group_table(ev, exp) -> list[str]:
+    """The primary metric of ``exp`` per method, training and held-out identities apart, with intervals."""
+    metric = PRIMARY[exp]
+    methods = _methods_in(ev.items.get(exp, {}))
+    groups = [g for g in ("training", "held-out") if any(item_values(ev, exp, m, metric, g) for m in methods)]
+    if len(groups) < 2:
+        return []
+    L = [f"{_HEADER[metric]} with 95% intervals, training identity and held-out identities apart:", "",
+         "| method | " + " | ".join(f"{g} identities" for g in groups) + " |", "| --- |" + " ---: |" * len(groups)]
+    for m in methods:
+        cells = [_ci(ev, exp, m, metric, g) for g in groups]
+        if all(c is None for c in cells):
+            continue
+        L.append(f"| `{m}` | " + " | ".join(_fmt_ci(metric, c) + (f" (n = {c[3]})" if c else "") for c in cells) + " |")
+    return L + [""]
+
+
 # ------------------------------------------------------------------------------ the prose
 
 
@@ -321,53 +535,29 @@ def _get(res, exp, method, metric):
     return res.get(exp, {}).get(method, {}).get(metric)
 
 
-def _claims(by_family: dict) -> list[str]:
-    """Our numbers beside the paper's claims: one bullet per claim and family, 'holds' or not."""
-    checks = [
-        ("holistic interpolation: PaNDaS is more accurate than NJF", "interpolation", "rms_over_diag", "njf", "lt"),
-        ("reconstruction: PaNDaS is more accurate than NJF (a global-code model)", "reconstruction", "rms_over_diag",
-         "njf", "lt"),
-        ("local interpolation: PaNDaS is more accurate than ARAP", "local", "rms_over_diag", "arap", "lt"),
-        ("local interpolation: PaNDaS is more local than the NJF-style model", "local", "locality", "njf", "lt"),
-        ("scans: PaNDaS is closer to the truth than NJF (Chamfer)", "scan", "chamfer", "njf", "lt"),
-        ("scans: PaNDaS is closer to the truth than ARAP with landmarks (Chamfer)", "scan", "chamfer", "arap", "lt"),
-        ("the normal loss improves the normals of in-between frames", "normal_ablation", "cosd", "pandas_no_normal",
-         "lt"),
-        ("the spectral aggregator is more robust to remeshing than mean pooling", "remesh_code", "code_ratio",
-         "pandas_meanpool", "lt"),
-        ("the spectral aggregator is more robust to remeshing than max pooling", "remesh_code", "code_ratio",
-         "pandas_maxpool", "lt"),
-    ]
+def _losses(evals: dict) -> list[str]:
+    """Where another method is ahead of PaNDaS on an experiment's primary metric: beyond the
+    intervals, or a tie."""
     lines = []
-    for text, exp, metric, other, _ in checks:
-        parts = []
-        for fam, res in by_family.items():
-            a, b = _get(res, exp, "pandas", metric), _get(res, exp, other, metric)
-            if a is None or b is None:
-                continue
-            verdict = "holds" if a < b else "does not hold"
-            parts.append(f"{fam}: {verdict} ({_fmt(metric, a)} against {_fmt(metric, b)} for `{other}`)")
-        lines.append(f"- *{text}* — " + ("; ".join(parts) if parts else "not measured here (no such model shipped)."))
-    return lines
-
-
-def _losses(by_family: dict) -> list[str]:
-    """Where another method beats PaNDaS on the main metric of an experiment."""
-    main = {"reconstruction": "rms_over_diag", "interpolation": "rms_over_diag", "local": "rms_over_diag",
-            "scan": "chamfer"}
-    lines = []
-    for fam, res in by_family.items():
-        for exp, metric in main.items():
-            p = _get(res, exp, "pandas", metric)
+    for fam, ev in evals.items():
+        res = _by(ev.results)
+        for exp in TRACKS["free"] + TRACKS["oracle"][:5]:
+            metric = PRIMARY[exp]
+            p = _ci(ev, exp, "pandas", metric)
             if p is None:
                 continue
-            better = sorted(((v[metric], m) for m, v in res.get(exp, {}).items()
-                             if m not in ("pandas", "identity", "input", "ground_truth") and metric in v
-                             and v[metric] < p))
+            better = []
+            for m in _methods_in(res.get(exp, {})):
+                if m in ("pandas", "identity", "input", "ground_truth"):
+                    continue
+                c = _ci(ev, exp, m, metric)
+                if c is not None and c[0] < p[0]:
+                    better.append(f"`{m}` {_fmt(metric, c[0])} ({'ahead beyond the intervals' if verdict(c, p) == 'holds' else 'tie'})")
             if better:
-                lines.append(f"- {fam}, {exp} ({_HEADER[metric]}): PaNDaS {_fmt(metric, p)}; better: "
-                             + ", ".join(f"`{m}` {_fmt(metric, v)}" for v, m in better) + ".")
-    return lines or ["- none on the main metrics."]
+                track = "correspondence-free" if exp in TRACKS["free"] else "oracle"
+                lines.append(f"- {fam}, {exp} ({track}, {_HEADER[metric]}): PaNDaS {_fmt(metric, p[0])}; lower: "
+                             + ", ".join(better) + ".")
+    return lines or ["- none on the primary metrics."]
 
 
 def max_turn(ds) -> dict:
@@ -408,7 +598,7 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
     for fam, det in details_by_family.items():
         per = {}
         for d in det:
-            if d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag" and d["method"] in ("jacobian_interp", "linear"):
+            if d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag_as_solved" and d["method"] in ("jacobian_interp", "linear"):
                 per.setdefault(d["subset"], {})[d["method"]] = d["value"]
         if per:
             cells = [f"{k} (turn {turns.get(fam, {}).get(k, float('nan')):.0f} deg): Jacobian "
@@ -483,34 +673,71 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
 
 
 def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
+    from pandas_nb.evaluate import SCAN_CORRUPTION, TRAINING_CORRUPTION
+
     by_family = {f: d.results for f, d in done.items()}
     details = {f: d.evaluation.details for f, d in done.items()}
     evals = {f: d.evaluation for f, d in done.items()}
+    turns = {f: d.turns for f, d in done.items()}
     rel = folder.name
     shipped = Path(ck_dir).resolve() == CHECKPOINT_DIR.resolve()
+    c, tc = SCAN_CORRUPTION, TRAINING_CORRUPTION
     L = ["# Results: PaNDaS against its ablations, an NJF-style model and the baselines", "",
          "Generated by `python -m tools.results"
          + ("" if shipped else f" --checkpoint-dir {ck_dir}")
-         + "`; do not edit by hand. The numbers are means over the items of each experiment on a fresh "
-           "dataset per family (the raw records are in "
-         + ", ".join(f"[`{rel}/{f}.json`]({rel}/{f}.json)" for f in by_family) + "). What each experiment "
-           "and metric means, and how translation is handled, is in `pandas_nb/evaluate/` and "
+         + "`; do not edit by hand. Every number is a mean over the items of an experiment on a fresh "
+           "dataset per family, with its 95% bootstrap interval where the table says so (the raw records and the "
+           "per-item values are in "
+         + ", ".join(f"[`{rel}/{f}.json`]({rel}/{f}.json)" for f in by_family) + "). Where two intervals "
+           "overlap the verdict is *tie*. What each experiment and metric means is in `pandas_nb/evaluate/` and "
            "`pandas_nb/metrics.py`; in short:", "",
-         "- *RMS/diag*, *CD/diag*, *HD/diag*: RMS vertex error, Chamfer and Hausdorff distance over the ground "
-         "truth's bounding-box diagonal, with the prediction moved to the ground truth's vertex mean; "
-         "*as solved*: where the method put it (learned models: the Poisson solve keeps the source's vertex mean, "
-         "or under a mask the untouched vertices' mean). *MSE*: mean over vertices of the squared distance, "
-         "squared units of the data. *cosd*: mean over faces of 1 - cos of the normal angle. *edge/area change*: "
-         "mean relative change against the rest shape. *locality*: mean displacement outside the mask over "
-         "inside, as solved. *code ratio*: code change from remeshing over code change between test poses.",
+         "- **Two tracks.** *Correspondence-free* (`scan_*`, the paper's setting): every method gets the same "
+         "input, the source mesh and a scan-like target in its own frame; nobody gets correspondences or "
+         "landmarks. *Oracle* (the other experiments): the baselines get the target in correspondence, and on "
+         "scans ARAP gets landmarks placed with the ground truth; these rows are labelled oracle.",
+         "- **The correspondence-free targets.** A pose carried onto another meshing of the rest surface (the "
+         "dataset's `remeshed/` variant at "
+         + ", ".join(f"{f} {EVAL_REMESH[f]}" for f in evals if f in EVAL_REMESH)
+         + f" faces), with Gaussian noise {c['noise']:g} of the diagonal, {c['holes']} holes of geodesic radius "
+         f"{c['hole_radius']:g} of the diagonal, a rotation of up to {c['max_angle']:g} degrees about a random axis "
+         f"and a shift of up to {c['max_shift']:g} of the diagonal. Training saw other corruptions: the hand's "
+         f"augmentation used noise {tc['noise']:g}, {tc['holes']} holes of radius {tc['hole_radius']:g} on its "
+         f"1250- and 2500-face variants; data_synth's scans (the oracle `scan` rows, and body and face training "
+         f"data) are twice the template's faces, with the same noise and holes, up to {tc['max_angle']:g} degrees "
+         f"and {tc['max_shift']:g} of the diagonal. Every method gets the target rigidly aligned onto the source by "
+         "the project's trimmed ICP (`pandas_nb.align.rigid_align`). The learned models encode it with their "
+         "own encoders; the baselines that need correspondences get them from the source registered non-rigidly "
+         "onto it by trimesh's `registration.nricp_sumner` (default schedule, closest points on the target's "
+         "vertices), then linear, Jacobian interpolation, ARAP or local ARAP toward that registered target "
+         "(`registration`: the registered source itself).",
+         "- **Scores.** *RMS/diag as solved* (the primary number), CD and HD as solved: against the ground truth on "
+         "the source's connectivity, each method where its own output put it (learned models: the Poisson solve "
+         "keeps the source's vertex mean, or under a mask the untouched vertices' mean). *RMS/diag*, *CD/diag*, "
+         "*HD/diag* without 'as solved': the translation removed (moved to the ground truth's vertex mean). *cosd*: "
+         "mean over faces of 1 - cos of the normal angle. *locality*: mean displacement outside the mask over "
+         "inside. *code ratio*: code change from remeshing over code change between test poses.",
+         "- **Identities.** Identity 0 of each data_synth dataset is the template's (a training identity); the two "
+         "held-out identities were never trained on. Per-identity-group tables are under each correspondence-free "
+         "experiment.",
          "- Methods: `pandas` (the family's checkpoint) and its ablations (`pandas_meanpool`, `pandas_maxpool`: "
          "another aggregator; `pandas_no_normal`: lambda_n = 0; `pandas_signed`: the paper's signed projection), "
          "`njf` (NJF-style: face centroid and normal features, a max-pooled PointNet code of the target, "
-         "J = I + h(f, z_T), no difference code, no identity at zero; a mask blends codes per face), "
-         "`jacobian_interp`, `linear`, `arap` (libigl, farthest-point handles on straight paths) and the "
-         "references `identity` (the source unchanged), `ground_truth`, `input` (the scan itself). The "
-         "baselines are given the target in correspondence, which the learned models are not; on scans ARAP "
-         "gets landmarks (its handles go to the scan points closest to their true positions).", ""]
+         "J = I + h(f, z_T); a mask blends codes per face), `jacobian_interp`, `linear`, `arap` (libigl, "
+         "farthest-point handles on straight paths) and the references `registration`, `identity` (the source "
+         "unchanged), `ground_truth`, `input` (the target itself).", ""]
+    L += ["## Known limitations of this evaluation", "",
+          "- **The ground truth is exact for one oracle baseline on data_synth.** Its hand and body in-betweens are "
+          "straight lines in joint-angle space through rigidly skinned parts, so polar Jacobian interpolation given "
+          "the registered target is exact except past a 180 degree turn; the face's motions are linear "
+          "displacement fields and ICT's partials are vertex blends, so `linear` is exact there. Those oracle "
+          "rows are labelled *exact by construction*. Pose-dependent soft tissue and non-straight joint paths "
+          "(issue 20, part 2) need new data and retrained models and are not in this pass.",
+          "- **Local ground truth.** A partial pose keeps the moved parts' parents at rest while the full target "
+          "also carries the parents' motion; every method pays for that difference (the `identity` rows are the "
+          "error of doing nothing).",
+          "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
+          "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
+          "- Only one training seed of each shipped model is evaluated here.", ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
@@ -523,9 +750,9 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
                          + (f", {c['train_seconds'] / 60:.0f} min" if c.get("train_seconds") else "") + ")"
                          for m, c in cks.items())
         d = ev.settings["data"]
-        L.append(f"| {fam} | `{done[fam].data_command}` ({d['n_shapes']} shapes, {d['n_vertices']} vertices, {d['n_test']} "
-                 f"test poses, {len(d['motions'])} motions, {d['n_partials']} partial poses, {d['n_scans']} scans) "
-                 f"| {desc} | {done[fam].seconds:.0f} s |")
+        L.append(f"| {fam} | `{done[fam].data_command}` ({d['n_shapes']} shapes, {d['n_vertices']} vertices, "
+                 f"{len(d['sources'])} identities, {d['n_test']} test poses of identity 0, {len(d['motions'])} motions, "
+                 f"{d['n_partials']} partial poses, {d['n_scans']} scans) | {desc} | {done[fam].seconds:.0f} s |")
     if evals:
         s = next(iter(evals.values())).settings
         e = s["evaluation"]
@@ -533,53 +760,73 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
               + ", ".join(f"{f} {ev.settings['arap_handles']}" for f, ev in evals.items())
               + f"), {e['arap_iters']} local-global iterations per frame, paths of {e['arap_steps']} frames "
               f"where only the end is scored. CD and HD: {e['n_samples']} samples per surface (seed "
-              f"{e['sample_seed']}), the same barycentric samples for every method. Missing companions are "
-              "simply absent from the tables."]
+              f"{e['sample_seed']}), the same barycentric samples for every method. Intervals: percentile "
+              f"bootstrap of the mean over items, {BOOTSTRAP['n']} resamples (seed {BOOTSTRAP['seed']}). The "
+              "evaluation times were measured on a machine shared with other jobs (2 cores, loaded). Missing "
+              "companions are simply absent from the tables."]
     for fam, why in skipped.items():
         L.append(f"- {fam}: skipped ({why})")
     for fam, ev in evals.items():
         for exp, why in ev.settings["skipped"].items():
             L.append(f"- {fam}, `{exp}`: not run ({why}).")
-    L += ["", "## Headline", ""]
-    head_cols = [("reconstruction", "rms_over_diag"), ("interpolation", "rms_over_diag"), ("local", "rms_over_diag"),
-                 ("local", "locality"), ("scan", "chamfer"), ("remesh_code", "code_ratio")]
-    for fam, res in by_family.items():
-        rows: dict = {}
-        for exp, metric in head_cols:
-            for m, v in res.get(exp, {}).items():
-                if metric in v:
-                    rows.setdefault(m, {})[f"{exp}:{metric}"] = v[metric]
-        cols = [f"{e}:{m}" for e, m in head_cols]
-        L += [f"**{fam}**", "", "| method | " + " | ".join(f"{e} {_HEADER[m]}" for e, m in head_cols) + " |",
-              "| --- |" + " ---: |" * len(cols)]
-        for m in [x for x in ORDER if x in rows]:
-            L.append(f"| `{m}` | " + " | ".join(_fmt(c.split(':')[1], rows[m][c]) if c in rows[m] else ""
-                                                for c in cols) + " |")
-        L.append("")
-    for exp in DEFAULT_EXPERIMENTS:
-        if not any(exp in res for res in by_family.values()):
-            continue
-        L += [f"## {exp}", "", EXPLAIN[exp], ""]
+    L += ["", "## The paper's claims", "",
+          "Each claim of the paper (Besnier et al., CVPR 2026) beside the number here: PaNDaS and the other "
+          "method, the mean over all items with its 95% bootstrap interval, and the verdict computed from the "
+          "intervals (*holds*: PaNDaS's interval lies below the other's; *fails*: above; *tie*: they overlap). "
+          "ARAPReg, SMS and VCMC are not reproduced; our data are synthetic families whose truth is known.", ""]
+    L += claims_table(evals, turns) + [""]
+    heads = {"free": [("scan_reconstruction", "rms_over_diag_as_solved"), ("scan_interpolation", "rms_over_diag_as_solved"),
+                      ("scan_local", "rms_over_diag_as_solved"), ("scan_local", "chamfer_as_solved"),
+                      ("scan_local", "locality")],
+             "oracle": [("reconstruction", "rms_over_diag_as_solved"), ("interpolation", "rms_over_diag_as_solved"),
+                        ("local_binary", "rms_over_diag_as_solved"), ("local_binary", "locality"),
+                        ("scan", "chamfer_as_solved"), ("remesh_code", "code_ratio")]}
+    titles = {"free": "## Headline: correspondence-free track (the paper's setting)",
+              "oracle": "## Headline: oracle track (correspondences or landmarks given to the baselines)"}
+    for track, head_cols in heads.items():
+        L += [titles[track], ""]
         for fam, res in by_family.items():
-            if exp not in res:
+            rows: dict = {}
+            for exp, metric in head_cols:
+                for m, v in res.get(exp, {}).items():
+                    if metric in v:
+                        rows.setdefault(m, {})[f"{exp}:{metric}"] = v[metric]
+            if not rows:
                 continue
-            L += [f"**{fam}**", ""] + _table(res[exp], COLUMNS[exp]) + [""]
-            sub_metric = {"interpolation": "rms_over_diag", "local": "rms_over_diag", "remesh_code": "code_ratio"}.get(exp)
-            if sub_metric:
-                sub = _subset_table(details[fam], exp, sub_metric)
-                if sub:
-                    L += [f"{_HEADER[sub_metric]} per {'motion' if exp == 'interpolation' else 'part mask' if exp == 'local' else 'remesh'}:", ""] + sub + [""]
-            if exp in done[fam].figures:
-                L += [f"![{fam} {exp}]({rel}/{done[fam].figures[exp]})", ""]
-    L += ["## Exact by construction", ""] + _exact(details, {f: d.turns for f, d in done.items()}) + [""]
-    L += ["## Where PaNDaS loses", ""] + _losses(by_family) + [""]
-    L += ["## Beside the paper's claims", "",
-          "The paper (Besnier et al., CVPR 2026) reports state-of-the-art accuracy against ARAPReg, SMS and NJF "
-          "on holistic interpolation, against ARAP and VCMC on local interpolation, against NJF and ARAP on "
-          "scans, and ablations of the normal loss and of the aggregator, on MANO, DFAUST and COMA. ARAPReg, "
-          "SMS and VCMC are not reproduced here, and our data are synthetic families whose truth is known, so "
-          "only the direction of each claim can be checked, with our models and budgets:", ""]
-    L += _claims(by_family) + [""]
+            cols = [f"{e}:{m}" for e, m in head_cols]
+            exact = EXACT_BY_CONSTRUCTION.get(fam, ()) if track == "oracle" else ()
+            L += [f"**{fam}**", "", "| method | " + " | ".join(f"{e} {_HEADER[m]}" for e, m in head_cols) + " |",
+                  "| --- |" + " ---: |" * len(cols)]
+            for m in [x for x in ORDER if x in rows]:
+                L.append(f"| `{m}`" + (" (exact by construction)" if m in exact else "") + " | "
+                         + " | ".join(_fmt(c.split(':')[1], rows[m][c]) if c in rows[m] else "" for c in cols) + " |")
+            L.append("")
+    for track in ("free", "oracle"):
+        for exp in TRACKS[track]:
+            if not any(exp in res for res in by_family.values()):
+                continue
+            L += [f"## {exp} ({'correspondence-free' if track == 'free' else 'oracle'})", "", EXPLAIN[exp], ""]
+            for fam, res in by_family.items():
+                if exp not in res:
+                    continue
+                ev = evals[fam]
+                metric = PRIMARY[exp]
+                ints = {m: _ci(ev, exp, m, metric) for m in res[exp]}
+                exact = EXACT_BY_CONSTRUCTION.get(fam, ()) if exp in ("interpolation", "local", "local_binary") else ()
+                L += [f"**{fam}**", ""] + _table(res[exp], COLUMNS[exp], interval=(metric, ints), exact=exact) + [""]
+                if track == "free":
+                    L += _group_table(ev, exp)
+                sub_metric = {"interpolation": metric, "scan_interpolation": metric, "local": metric,
+                              "local_binary": metric, "scan_local": metric, "remesh_code": "code_ratio"}.get(exp)
+                if sub_metric:
+                    sub = _subset_table(details[fam], exp, sub_metric)
+                    if sub:
+                        what = "motion" if "interpolation" in exp else "remesh" if exp == "remesh_code" else "part mask"
+                        L += [f"{_HEADER[sub_metric]} per {what}:", ""] + sub + [""]
+                if exp in done[fam].figures:
+                    L += [f"![{fam} {exp}]({rel}/{done[fam].figures[exp]})", ""]
+    L += ["## Exact by construction (oracle track)", ""] + _exact(details, turns) + [""]
+    L += ["## Where PaNDaS loses", ""] + _losses(evals) + [""]
     return "\n".join(L)
 
 

@@ -23,7 +23,21 @@ Methods (:data:`LEARNED`, :data:`BASELINE_METHODS`, :data:`REFERENCES`):
   (:class:`pandas_nb.baselines.BaselineInterpolator`). They are given the target in
   correspondence (ARAP on a scan: landmarks, see below), which the learned models are not;
 * references: ``identity`` (the source, unchanged), ``ground_truth`` (distortion of the true
-  frames), ``input`` (a scan itself) and ``vertex_blend`` (``partial_poses``).
+  frames), ``input`` (a scan itself), ``vertex_blend`` (``partial_poses``) and ``registration``
+  (the source registered non-rigidly onto a scan-like target, correspondence-free track).
+
+Two tracks (every record has ``track``):
+
+* ``free``, the correspondence-free track (:mod:`pandas_nb.evaluate.free`, the paper's setting):
+  ``scan_reconstruction``, ``scan_interpolation`` and ``scan_local``. Every method gets the same
+  input: the source and a scan-like target in its own frame (a pose carried onto the dataset's
+  ``remeshed/`` variant, with noise, holes and a rigid misalignment of parameters no training
+  used, :data:`SCAN_CORRUPTION`), rigidly aligned by ICP; the baselines get their correspondences
+  from trimesh's ``nricp_sumner`` registration (:func:`register`), never from the ground truth.
+  Skipped, with the reason, on a dataset without a ``remeshed/`` variant
+  (``data_synth make --remeshed-faces C``).
+* ``oracle``, the experiments below: the baselines are given the target in correspondence, or
+  landmarks placed with the ground truth.
 
 Experiments (:data:`EXPERIMENTS`, in the order they run); every learned model decodes on the
 source S of the item (the rest pose of its identity; a dataset with several identities is scored
@@ -38,8 +52,10 @@ on each one's own motions, partial poses and scans) through :class:`pandas_nb.in
   keyframe segments); each run from frame ``a`` (A) to frame ``b`` (B) is an interpolation
   problem whose inner frames ``k`` are scored at ``t = (k - a) / (b - a)``. Learned models decode
   ``(1 - t) z_A + t z_B`` on S; the baselines deform A towards B.
-* ``local``: the dataset's ground-truth partial poses. The target is the full pose; the mask is
-  the partial pose's vertex weight carried to faces (mean rule); the result at ``t = 1`` is
+* ``local`` and ``local_binary``: the dataset's ground-truth partial poses. The target is the full
+  pose; the mask is the partial pose's vertex weight carried to faces (mean rule; ``local``, the
+  soft mask) or the binary mask of the named parts' faces (``local_binary``, what a user paints:
+  the primary row of ``docs/results.md``); the result at ``t = 1`` is
   compared with the partial pose, and :func:`pandas_nb.metrics.locality` measures how much moved
   outside the mask (the vertices no masked face touches). The partial pose keeps the parents of the
   moved parts at rest, while in the full target the region also carries its parents' motion (the
