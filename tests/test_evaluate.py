@@ -160,6 +160,7 @@ def test_companions_of_a_shipped_name(tmp_path):
     assert set(found) == {"njf"} and missing["pandas_signed"] == "body_signed"
 
 
+@pytest.mark.slow
 def test_evaluate_command_writes_the_flat_records(hand_data, tmp_path):
     torch.manual_seed(0)
     model = random_model(2, std=0.05)
@@ -226,6 +227,7 @@ def test_each_identity_is_scored_on_its_own_source(tmp_path):
     assert subsets == {f"test@id{ds.identity_of(i)}" for i in ds.split("test")}
 
 
+@pytest.mark.slow
 def test_correspondence_free_targets_differ_from_training_and_the_baselines_see_only_them(hand_data, result):
     """The scan-like target is in its own frame, of another density, corrupted otherwise than in
     training; ``registration`` is the source registered onto the ICP-aligned target, no ground truth."""

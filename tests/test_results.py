@@ -25,6 +25,7 @@ def hand_data(tmp_path_factory):
     return load_dataset(out)
 
 
+@pytest.mark.slow
 def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     """The results command on a folder holding a family's model and one companion, with the
     evaluation dataset already in place: tables, figures, the claims it can check."""
