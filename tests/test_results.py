@@ -66,5 +66,12 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
     assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code",
                                                         "scan_local"))
+    from tools.results import rebuild_page
+
+    again = rebuild_page(page, ck, work=work).read_text()          # from the saved records, no evaluation
+    def tables(page_text):       # every table row but the settings row (its evaluation time is rounded)
+        return [line for line in page_text.splitlines() if line.startswith("| ") and "`python -m data_synth" not in line]
+
+    assert tables(again) == tables(text) and len(tables(text)) > 50
     doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
     assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}

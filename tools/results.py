@@ -33,11 +33,11 @@ import numpy as np
 from data_synth.__main__ import main as data_synth_main
 from pandas_nb.checkpoint import CHECKPOINT_DIR
 from pandas_nb.dataset import load_dataset
-from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, DEFAULT_EXPERIMENTS, EvalSettings, companion_checkpoints,
+from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, EvalSettings, companion_checkpoints,
                                 evaluate, recorded_metrics)
 
 __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families", "dataset_command", "max_turn",
-           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "main"]
+           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "rebuild_page", "main"]
 
 #: the fresh evaluation dataset of a data_synth family: a seed the shipped models never saw, the
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
@@ -477,7 +477,7 @@ CLAIMS = (
     ("scan local interpolation, CD: PaNDaS beats ARAP", "scan_local", "chamfer_as_solved", "arap", None),
     ("scan local interpolation, HD: PaNDaS beats NJF", "scan_local", "hausdorff_as_solved", "njf", None),
     ("scan local interpolation, HD: PaNDaS beats ARAP", "scan_local", "hausdorff_as_solved", "arap", None),
-    ("the normal term improves the normals of in-between frames (cosd)", "normal_ablation", "cosd",
+    ("the normal term improves the normals of in-between frames", "normal_ablation", "cosd",
      "pandas_no_normal", None),
     ("the spectral aggregator is more robust to remeshing than mean pooling", "remesh_code", "code_ratio",
      "pandas_meanpool", "by kind"),
@@ -667,8 +667,67 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
         seconds = time.perf_counter() - t0
         shown = " ".join(["python"] + [("DIR" if w == str(data) else w) for w in cmd[1:] if w != "--quiet"])
         done[fam] = _Family(ev, _by(ev.results), _figures(fam, ev, ds.F, folder), shown, seconds, max_turn(ds))
-        (folder / f"{fam}.json").write_text(json.dumps(ev.to_json(), indent=1) + "\n")
+        doc = ev.to_json()
+        doc["timing"]["total_seconds"] = round(seconds, 1)
+        _save_records(folder / f"{fam}.json", doc)
     out.write_text(_page(done, skipped, ck_dir, folder) + "\n")
+    return out
+
+
+#: the per-item metrics the page's intervals and claims use (the JSON keeps only these)
+ITEM_METRICS = sorted(set(PRIMARY.values()) | {c[2] for c in CLAIMS})
+
+
+def _save_records(path: Path, doc: dict) -> None:
+    """Write an evaluation's JSON beside the page, its per-item values cut to :data:`ITEM_METRICS`
+    and 6 significant digits, its per-subset ``details`` without the ``units``, ``translation`` and
+    ``family`` that the ``results`` record of the same metric carries (the file stays small
+    enough to keep in the repository)."""
+    def short(v):
+        return None if v is None else float(f"{v:.6g}")
+
+    doc = dict(doc)
+    doc["details"] = [{k: v for k, v in d.items() if k not in ("units", "translation", "family")}
+                      for d in doc.get("details", [])]
+    doc["items"] = {exp: {m: {"subset": it["subset"], **{k: [short(v) for v in it[k]] for k in ITEM_METRICS if k in it}}
+                          for m, it in per.items()} for exp, per in doc.get("items", {}).items()}
+    parts = []
+    for key, value in doc.items():
+        if key in ("results", "details"):           # one record a line
+            body = "[\n" + ",\n".join(json.dumps(r, separators=(",", ":")) for r in value) + "\n]"
+        elif key == "items":
+            body = json.dumps(value, separators=(",", ":"))
+        else:
+            body = json.dumps(value, indent=1)
+        parts.append(f"{json.dumps(key)}: {body}")
+    path.write_text("{\n" + ",\n".join(parts) + "\n}\n")
+
+
+def rebuild_page(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/results-data")) -> Path:
+    """Rewrite the page ``out`` from the records a previous :func:`build` saved beside it
+    (``out/<family>.json``) and its figures, without evaluating again (after a change of the
+    page's text or of its verdict rules). The evaluation datasets must still be in ``work``."""
+    from pandas_nb.evaluate import Evaluation
+
+    out = Path(out)
+    folder = out.with_suffix("")
+    ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
+    done = {}
+    for fam in (f for f in families(ck_dir) if only is None or f in only):
+        path = folder / f"{fam}.json"
+        if not path.exists():
+            continue
+        doc = json.loads(path.read_text())
+        ev = Evaluation(doc["results"], doc["details"], doc["settings"], doc["timing"], {}, doc.get("summaries", {}),
+                        doc.get("items", {}))
+        data = Path(work) / f"{fam}-eval"
+        cmd = dataset_command(fam, data, checkpoint_dir)
+        shown = " ".join(["python"] + [("DIR" if w == str(data) else w) for w in cmd[1:] if w != "--quiet"])
+        figures = {p.stem[len(fam) + 1:]: p.name for p in folder.glob(f"{fam}_*.png")}
+        seconds = doc["timing"].get("total_seconds") or sum(t.get("wall", 0.0) for t in doc["timing"].values()
+                                                            if isinstance(t, dict))
+        done[fam] = _Family(ev, _by(ev.results), figures, shown, seconds, max_turn(load_dataset(data)))
+    out.write_text(_page(done, {}, ck_dir, folder) + "\n")
     return out
 
 
@@ -840,8 +899,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--families", nargs="+", default=None, help="only these families")
     p.add_argument("--work", default="runs/results-data", type=Path, help="folder for the evaluation datasets")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--page-only", action="store_true",
+                   help="rewrite the page from the records and figures saved beside it, without evaluating")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
+    if args.page_only:
+        print(f"wrote {rebuild_page(args.out, args.checkpoint_dir, args.families, args.work)}")
+        return 0
     if args.threads > 0:
         import torch
 
