@@ -593,13 +593,15 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
         "face's rotation along the shortest arc, so where a face turns by 180 degrees or more it goes "
         "the wrong way round. `linear` is exact along a single blendshape or displacement deformer (a motion "
         "that moves every vertex on a straight line at constant speed); the ICT face's expressions are "
-        "blendshapes. Per motion, RMS/diag of the in-between frames and the largest turn of a face:",
+        "blendshapes. Per motion of identity 0, RMS/diag as solved of the in-between frames and the largest turn "
+        "of a face:",
     ]
     for fam, det in details_by_family.items():
         per = {}
         for d in det:
-            if d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag_as_solved" and d["method"] in ("jacobian_interp", "linear"):
-                per.setdefault(d["subset"], {})[d["method"]] = d["value"]
+            if (d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag_as_solved"
+                    and d["method"] in ("jacobian_interp", "linear") and d["subset"].split("@")[-1] in (d["subset"], "id0")):
+                per.setdefault(d["subset"].split("@")[0], {})[d["method"]] = d["value"]
         if per:
             cells = [f"{k} (turn {turns.get(fam, {}).get(k, float('nan')):.0f} deg): Jacobian "
                      f"{_fmt('rms_over_diag', v.get('jacobian_interp', np.nan))}, linear {_fmt('rms_over_diag', v.get('linear', np.nan))}"
