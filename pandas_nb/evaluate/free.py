@@ -210,7 +210,7 @@ def _input_scores(ctx: Context, tg: FreeTarget, GT, key) -> dict:
 def scan_interpolation(ctx: Context) -> Outcome:
     """Every linear run ``a .. b`` of every named motion: from frame ``a`` (the source mesh of the
     problem) toward a scan-like target of frame ``b``; the inner frames against the generator's."""
-    from .experiments import _frames, motion_problems
+    from .experiments import motion_problems
 
     tris, why = free_targets(ctx)
     if tris is None:
@@ -219,7 +219,7 @@ def scan_interpolation(ctx: Context) -> Outcome:
         return Outcome.skip("the dataset has no named motions")
     F, out = ctx.F, Outcome()
     for seg in motion_problems(ctx):
-        S, frames, ts = ctx.ds.V[seg.src], _frames(ctx, seg), seg.times()
+        S, frames, ts = ctx.ds.V[seg.src], ctx.ds.sequences_of(seg.k)[seg.motion], seg.times()
         A, gts = frames[seg.a], frames[seg.a + 1:seg.b]
         frame_key = (zlib.crc32(seg.motion.encode()), seg.b)
         tg = _target(ctx, seg.k, seg.src, frame_key, X=frames[seg.b], start=((seg.motion, seg.a), A))
