@@ -59,7 +59,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
                     "## Known limitations"):
         assert section in text
     assert "`njf` njf_hand.pt" in text and "| `arap` |" in text
-    assert "`jacobian_interp` (exact by construction)" in text
+    assert "`jacobian_interp` (exact by construction on rigid in-betweens under 180°)" in text
     claims = [line for line in text.splitlines() if line.startswith("| holistic interpolation toward a scan")]
     assert claims and all(line.rstrip(" |").endswith(("**holds**", "**tie**", "**fails**")) for line in claims)
     assert "training identities | held-out identities" in text

@@ -51,6 +51,10 @@ EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
 #: fields or vertex blends (linear)
 EXACT_BY_CONSTRUCTION = {"hand": ("jacobian_interp",), "body": ("jacobian_interp",), "face": ("linear",),
                          "ict_face": ("linear",)}
+#: the label of those rows: where they are exact (the in-between frames of rigid parts turning by less
+#: than 180 degrees; a fist's fingertip turns by 198, which the shortest arc takes the other way)
+EXACT_WHERE = {"jacobian_interp": "exact by construction on rigid in-betweens under 180°",
+               "linear": "exact by construction on linear displacement fields"}
 #: bootstrap of the mean over items: resamples, seed, level
 BOOTSTRAP = {"n": 2000, "seed": 0, "level": 0.95}
 #: families that `python -m data_synth make` generates
@@ -221,7 +225,7 @@ def _table(rows: dict, columns, first="method", interval=None, exact=()) -> list
              "| " + " | ".join(["---"] + ["---:"] * (len(cols) + len(extra))) + " |"]
     for name in [m for m in ORDER if m in rows] + sorted(set(rows) - set(ORDER)):
         v = rows[name]
-        label = f"`{name}`" + (" (exact by construction)" if name in exact else "")
+        label = f"`{name}`" + (f" ({EXACT_WHERE[name]})" if name in exact else "")
         cells = [_fmt(c, v[c]) if c in v else "" for c in cols]
         if interval is not None:
             c = interval[1].get(name)
@@ -859,7 +863,7 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
             L += [f"**{fam}**", "", "| method | " + " | ".join(f"{e} {_HEADER[m]}" for e, m in head_cols) + " |",
                   "| --- |" + " ---: |" * len(cols)]
             for m in [x for x in ORDER if x in rows]:
-                L.append(f"| `{m}`" + (" (exact by construction)" if m in exact else "") + " | "
+                L.append(f"| `{m}`" + (f" ({EXACT_WHERE[m]})" if m in exact else "") + " | "
                          + " | ".join(_fmt(c.split(':')[1], rows[m][c]) if c in rows[m] else "" for c in cols) + " |")
             L.append("")
     for track in ("free", "oracle"):
@@ -873,7 +877,8 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
                 ev = evals[fam]
                 metric = PRIMARY[exp]
                 ints = {m: _ci(ev, exp, m, metric) for m in res[exp]}
-                exact = EXACT_BY_CONSTRUCTION.get(fam, ()) if exp in ("interpolation", "local", "local_binary") else ()
+                # the partial poses keep the parents at rest: no baseline is exact on the local tables
+                exact = EXACT_BY_CONSTRUCTION.get(fam, ()) if exp == "interpolation" else ()
                 L += [f"**{fam}**", ""] + _table(res[exp], COLUMNS[exp], interval=(metric, ints), exact=exact) + [""]
                 if track == "free":
                     L += _group_table(ev, exp)
