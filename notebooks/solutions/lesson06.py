@@ -25,6 +25,14 @@ def clock_gap(learned, soft_mask) -> float:
     return float(np.abs(J_soft[j] - J_t[j]).max())
 
 
+def _as_is_and_wrist_at_rest(ds, hand, k: int):
+    """Partial pose ``k``, its face mask, and its target as it is and with the wrist at rest."""
+    item = ds.partials[k]
+    i = item["pose_index"]
+    calm = hand.pose(np.where(hand.dof_mask("palm"), 0.0, ds.params[i]))
+    return item, masks.vertex_to_face_mask(ds.F, item["mask"]), (("as is", ds.V[i]), ("wrist at rest", calm))
+
+
 def error_without_wrist(model, ds, hand, k: int = 1) -> dict:
     """PaNDaS's masked decode of partial pose ``k`` against the partial pose, with the target as it
     is and with its wrist at rest (% of the diagonal, centroids aligned): section 3's table, which
@@ -33,12 +41,9 @@ def error_without_wrist(model, ds, hand, k: int = 1) -> dict:
     With the wrist at rest the target's region has exactly the partial pose's joint angles, so what
     remains is the model's own error (reconstruction of the region, and the seam).
     """
-    item = ds.partials[k]
-    i = item["pose_index"]
-    M = masks.vertex_to_face_mask(ds.F, item["mask"])
-    calm = hand.pose(np.where(hand.dof_mask("palm"), 0.0, ds.params[i]))
+    item, M, targets = _as_is_and_wrist_at_rest(ds, hand, k)
     out = {}
-    for name, T in (("as is", ds.V[i]), ("wrist at rest", calm)):
+    for name, T in targets:
         X = interpolate.Interpolator(model, (ds.source, ds.F), (T, ds.F), mask=M).frame(1.0)
         out[name] = 100 * metrics.rms_over_diag(X, item["V"], align="centroid")
     return out
@@ -53,12 +58,9 @@ def jacobian_without_wrist(ds, hand, k: int = 1) -> dict:
     those Jacobians carry the wrist's turn, so it pays for the same difference between the full
     target and the partial pose as PaNDaS does (the table of section 3).
     """
-    item = ds.partials[k]
-    i = item["pose_index"]
-    M = masks.vertex_to_face_mask(ds.F, item["mask"])
-    calm = hand.pose(np.where(hand.dof_mask("palm"), 0.0, ds.params[i]))
+    item, M, targets = _as_is_and_wrist_at_rest(ds, hand, k)
     out = {}
-    for name, T in (("as is", ds.V[i]), ("wrist at rest", calm)):
+    for name, T in targets:
         X = BaselineInterpolator("jacobian_interp", ds.source, T, ds.F, mask=M).frame(1.0)
         out[name] = 100 * metrics.rms_over_diag(X, item["V"], align="centroid")
     return out

@@ -85,13 +85,13 @@ def plot_architecture(n: int, m: int, arch, *, n_target: int | None = None, size
     Args:
         n, m: vertices and faces of the source.
         arch: a :class:`pandas_nb.config.PaNDaSArchitecture` (``model.config.arch``).
-        n_target: vertices of the target (default ``n``; any connectivity works, only its number
-            of faces changes).
+        n_target: vertices of the target, when the figure shows one target (default: ``n_T``, any
+            number: the target may have any mesh, it enters only through its code).
     """
     from matplotlib.figure import Figure
     from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-    n_target = n if n_target is None else n_target
+    n_target = "n_T" if n_target is None else n_target
     l, C, s, r = arch.local_dim, arch.encoder_channels, arch.n_spectral, arch.code_dim
     w, L = arch.gen_width, arch.gen_layers
     fig = Figure(figsize=size, dpi=dpi, facecolor="white")
@@ -124,7 +124,7 @@ def plot_architecture(n: int, m: int, arch, *, n_target: int | None = None, size
 
     y1, y2, y3 = 4.6, 2.8, 1.0
     ax.text(0.1, 5.4, "data (blue) and networks or solves (orange), with tensor shapes for this mesh", fontsize=8, color="0.3")
-    T = box(1.0, y1, f"target T\n({n_target}, 3), any faces", data)
+    T = box(1.0, y1, f"target T\n({n_target}, 3), any mesh", data)
     f = box(3.2, y1, "f: DiffusionNet\nglobal encoder", net, width=1.6)
     b = box(5.1, y1, f"b: per-face\nfeatures (m_T, {C})", data, width=1.6)
     p = box(7.2, y1, f"spectral coeffs\n$\\Phi_s^\\top A\\, b$: ({s}, {C})", net, width=1.9)
