@@ -39,6 +39,17 @@ def _dense(A):
     return A.toarray() if sp.issparse(A) else np.asarray(A, dtype=np.float64)
 
 
+def _round_off(answer, tol: float, right: str, hint: str):
+    """The grade of an answer that is a distance and should be round-off: below ``tol`` it is right
+    (``right`` says why), above it the ``hint`` follows "is too large"."""
+    got = float(answer)
+    if not np.isfinite(got) or got < 0:
+        return False, f"{got} is not a distance"
+    if got < tol:
+        return True, f"{got:.1e}: {right}"
+    return False, f"{got:.2e} is too large{hint}"
+
+
 # ------------------------------------------------------------------ 01 meshes and operators
 
 
@@ -288,13 +299,9 @@ def other_mix(my_mix_error, model, hand):
 
 @exercise(1, "put the largest |J difference| of your soft face in my_clock_gap")
 def clock_gap(my_clock_gap, learned, soft_mask):
-    got = float(my_clock_gap)
-    if not np.isfinite(got) or got < 0:
-        return False, f"{got} is not a distance"
-    if got < 1e-4:
-        return True, f"{got:.1e}: the face's Jacobian at t = 1 under the mask is the whole shape's at t = M_j (float32 round-off)"
-    return False, (f"{got:.2e} is too large; compare the same face j in both frames, the whole-shape frame at "
-                   "t = M_j with the full mask (np.ones), not the soft one")
+    return _round_off(my_clock_gap, 1e-4, "the face's Jacobian at t = 1 under the mask is the whole shape's at t = M_j "
+                      "(float32 round-off)", "; compare the same face j in both frames, the whole-shape frame at "
+                      "t = M_j with the full mask (np.ones), not the soft one")
 
 
 @exercise(2, "put the error (% of the diagonal) of Jacobian interpolation on the thumb's partial pose, wrist at rest, in my_error")
@@ -416,13 +423,9 @@ def thumb_direction(my_direction, coords, poses, hand):
 
 @exercise(5, "put the largest distance between your decode and mixed in my_mix_gap")
 def mix_by_hand(my_mix_gap):
-    got = float(my_mix_gap)
-    if not np.isfinite(got) or got < 0:
-        return False, f"{got} is not a distance"
-    if got < 1e-6:
-        return True, f"{got:.1e}: your per-face code is the one mix_poses decodes (z_j = sum_i M_ij z_i)"
-    return False, (f"{got:.2e} is too large: Z must be (m, r), the masks transposed times the stacked codes, "
-                   "and the codes are z(T_i) - z(S) as encode returns them (no normalisation)")
+    return _round_off(my_mix_gap, 1e-6, "your per-face code is the one mix_poses decodes (z_j = sum_i M_ij z_i)",
+                      ": Z must be (m, r), the masks transposed times the stacked codes, and the codes are "
+                      "z(T_i) - z(S) as encode returns them (no normalisation)")
 
 
 # ------------------------------------------------------------------ 05 training
