@@ -22,10 +22,9 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
-from scipy.spatial.transform import Rotation
 
 from pandas_nb.dataset import Scan
-from pandas_nb.mesh import bounding_box_diagonal
+from pandas_nb.mesh import bounding_box_diagonal, random_rigid
 
 from .api import make_template
 
@@ -91,11 +90,7 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     centres = []
     if holes > 0:
         V, F, centres = _cut_holes(V, F, rng, int(holes), hole_radius * diag)
-    angle = np.radians(max_angle) * rng.uniform()
-    axis = rng.normal(size=3)
-    R = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
-    shift = rng.normal(size=3)
-    t = max_shift * diag * rng.uniform() * shift / np.linalg.norm(shift)
+    R, t = random_rigid(rng, max_angle, max_shift * diag)
     V = V @ R.T + t
     info = {"noise": float(noise), "holes": int(holes), "hole_radius": float(hole_radius), "diag": diag,
             "faces_requested": int(faces)}

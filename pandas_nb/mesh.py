@@ -49,6 +49,7 @@ __all__ = [
     "boundary_loops",
     "bounding_box_diagonal",
     "submesh",
+    "random_rigid",
 ]
 
 #: file suffixes :func:`load_mesh` and :func:`save_mesh` read and write
@@ -588,3 +589,21 @@ def write_ply(path: str | os.PathLike, V, F) -> Path:
         f.write(V.tobytes())
         f.write(rec.tobytes())
     return path
+
+
+def random_rigid(rng: np.random.Generator, max_angle: float, max_shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """A random misalignment: rotation (3, 3) by up to ``max_angle`` degrees (uniform) about a
+    uniformly random axis, and translation (3,) of length up to ``max_shift`` (uniform, in the
+    caller's units) in a uniformly random direction; drawn from ``rng`` in that order.
+
+    >>> R, t = random_rigid(np.random.default_rng(0), 30.0, 0.1)
+    >>> bool(np.allclose(R @ R.T, np.eye(3)) and np.linalg.norm(t) <= 0.1)
+    True
+    """
+    from scipy.spatial.transform import Rotation
+
+    angle = np.radians(max_angle) * rng.uniform()
+    axis = rng.normal(size=3)
+    R = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
+    shift = rng.normal(size=3)
+    return R, max_shift * rng.uniform() * shift / np.linalg.norm(shift)

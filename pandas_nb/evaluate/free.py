@@ -39,6 +39,7 @@ from ..align import rigid_align
 from ..augment import Triangulation
 from ..baselines import BaselineInterpolator
 from ..masks import mask_from_parts
+from ..mesh import random_rigid
 from ..poisson import untouched_vertices
 from .context import SCAN_CORRUPTION, Context, Outcome, experiment
 
@@ -72,13 +73,7 @@ class FreeTarget:
     def __init__(self, tri: Triangulation, X, F_reg, S, seed: int, corruption: dict):
         rng = np.random.default_rng(seed)
         Y, G = tri.pose(X, F_reg, seed=seed)
-        angle = np.radians(corruption["max_angle"]) * rng.uniform()
-        axis = rng.normal(size=3)
-        from scipy.spatial.transform import Rotation
-
-        R = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
-        shift = rng.normal(size=3)
-        t = corruption["max_shift"] * M.bounding_box_diagonal(Y) * rng.uniform() * shift / np.linalg.norm(shift)
+        R, t = random_rigid(rng, corruption["max_angle"], corruption["max_shift"] * M.bounding_box_diagonal(Y))
         self.V, self.F = Y @ R.T + t, G
         self.alignment = rigid_align(self.V, self.F, S, F_reg)
         self.aligned = self.alignment.apply(self.V)
