@@ -271,3 +271,13 @@ def test_binary_local_masks_are_the_painted_parts(hand_data, result):
     assert loc["linear"]["value"] == 0.0 and loc["arap"]["value"] == 0.0
     ex = result.examples["scan_local"]
     assert set(np.unique(ex["mask"])) == {0.0, 1.0}
+
+
+def test_recorded_results_of_the_checkout_and_a_clear_error_without(tmp_path):
+    from pandas_nb.evaluate import recorded_results
+
+    records = recorded_results("hand")
+    assert records and {"method", "experiment", "metric", "value", "n"} <= set(records[0])
+    assert {r["experiment"] for r in records} >= {"reconstruction", "local", "remesh_code"}
+    with pytest.raises(FileNotFoundError, match="python -m tools.results"):
+        recorded_results("hand", folder=tmp_path)

@@ -102,7 +102,8 @@ from .context import (BASELINE_METHODS, COMPANIONS, LEARNED, METRICS, REFERENCES
 from .evaluation import Evaluation, evaluate
 from .experiments import motion_segments, remeshes  # registers the experiments on registered ground truth, then
 from .free import SCAN_CORRUPTION, TRAINING_CORRUPTION, register  # the correspondence-free track, then
-from .repository import COMPANION_DIR, METRICS_TABLE, companion_checkpoints, recorded_metrics
+from .repository import (COMPANION_DIR, METRICS_TABLE, RESULTS_DIR, companion_checkpoints, recorded_metrics,
+                         recorded_results)
 from .resolution import with_local_features  # full_resolution and partial_poses
 from .sheets import evaluate_full_resolution, evaluate_reconstruction, partial_pose_scores
 
@@ -115,6 +116,7 @@ __all__ = [
     "EXPERIMENTS", "DEFAULT_EXPERIMENTS", "REGISTRY", "LEARNED", "BASELINE_METHODS", "REFERENCES", "COMPANIONS",
     "METRICS", "EvalSettings", "SHORT_SETTINGS", "Experiment", "experiment", "Context", "Outcome", "Evaluation",
     "evaluate", "evaluate_reconstruction", "evaluate_full_resolution", "partial_pose_scores", "COMPANION_DIR",
-    "METRICS_TABLE", "companion_checkpoints", "recorded_metrics", "motion_segments", "remeshes",
+    "METRICS_TABLE", "RESULTS_DIR", "companion_checkpoints", "recorded_metrics", "recorded_results",
+    "motion_segments", "remeshes",
     "with_local_features", "add_parser", "run_cli", "SCAN_CORRUPTION", "TRAINING_CORRUPTION", "register",
 ]

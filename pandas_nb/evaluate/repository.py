@@ -7,6 +7,9 @@ companion checkpoints of the results tables and the table of recorded checkpoint
   and names the missing ones otherwise.
 - :data:`METRICS_TABLE` (``docs/metrics.json``): per checkpoint name, how it was trained and what it
   scored (written by ``python -m tools.make_checkpoints``; read with :func:`recorded_metrics`).
+- :data:`RESULTS_DIR` (``docs/results/``): the evaluation records behind ``docs/results.md``, one
+  ``<family>.json`` per family (written by ``python -m tools.results``; read with
+  :func:`recorded_results`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from pathlib import Path
 
 from .context import COMPANIONS
 
-__all__ = ["REPOSITORY", "COMPANION_DIR", "METRICS_TABLE", "companion_checkpoints", "recorded_metrics"]
+__all__ = ["REPOSITORY", "COMPANION_DIR", "METRICS_TABLE", "RESULTS_DIR", "companion_checkpoints", "recorded_metrics",
+           "recorded_results"]
 
 #: the root of the checkout this package runs from (for an installed wheel: a folder without these files)
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -24,6 +28,8 @@ REPOSITORY = Path(__file__).resolve().parents[2]
 COMPANION_DIR = REPOSITORY / "experiments" / "checkpoints"
 #: the recorded scores of the shipped and companion checkpoints
 METRICS_TABLE = REPOSITORY / "docs" / "metrics.json"
+#: the saved records of the results page, one file per family
+RESULTS_DIR = REPOSITORY / "docs" / "results"
 
 
 def companion_checkpoints(spec: str, checkpoint_dir=None) -> tuple[dict, dict]:
@@ -70,3 +76,23 @@ def recorded_metrics(name: str | None = None, path=None) -> dict:
     if name not in entries:
         raise KeyError(f"{table} has no entry {name!r}; it has {sorted(entries)}")
     return entries[name]
+
+
+def recorded_results(family: str, folder=None) -> list[dict]:
+    """The saved evaluation records of ``family`` behind ``docs/results.md``: a list of dicts with
+    ``method``, ``experiment``, ``metric``, ``value``, ``n``, ``translation``, ``track`` (the
+    ``results`` of :meth:`pandas_nb.evaluate.Evaluation.to_json`).
+
+    Args:
+        family: ``"hand"``, ``"body"``, ``"face"`` or ``"ict_face"``.
+        folder: where the files are (default :data:`RESULTS_DIR`).
+
+    Raises:
+        FileNotFoundError: no records for ``family`` there (an installed package without the
+            repository, or a family the results were not made for).
+    """
+    path = Path(RESULTS_DIR if folder is None else folder) / f"{family}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved results at {path}: docs/results/<family>.json of a checkout of the "
+                                "repository (python -m tools.results writes them)")
+    return json.loads(path.read_text())["results"]
