@@ -2,9 +2,10 @@
 
 Main entry points (see :mod:`data_synth.api`):
 
-- :func:`make_template` ``(family, faces=None, identity=None) -> Template`` with ``V (n,3)``,
+- :func:`make_template` ``(family, faces=None, identity=None, rigid=False) -> Template`` with ``V (n,3)``,
   ``F (m,3)``, ``weights (n,J)``, ``labels (n,)``, ``part_names``, ``dof_names``, ``limits (P,2)``;
-  ``Template.pose(params (P,) or (B,P)) -> (n,3) or (B,n,3)``.
+  ``Template.pose(params (P,) or (B,P)) -> (n,3) or (B,n,3)``. The hand and the body carry
+  pose-dependent soft tissue and staggered motions (:mod:`data_synth.tissue`) unless ``rigid=True``.
 - :func:`sample_poses` ``(template, n, rng) -> (n,P)``; :func:`sequence` ``(template, name, frames)``;
   :func:`partial_pose` ``(template, params, parts)``; :func:`scan` ``(template, params, seed)``;
   :func:`non_manifold` ``(V, F)``, a raw copy of a surface (doubled faces, fins, a seam).
@@ -18,7 +19,9 @@ from .api import (
     FAMILIES,
     default_faces,
     family_spec,
+    keyframe_frames,
     make_template,
+    motion_keyframes,
     motion_names,
     partial_pose,
     sample_poses,
@@ -32,7 +35,7 @@ from .families import sample_identity
 from .template import Dof, Template
 
 __all__ = [
-    "FAMILIES", "Dof", "Template", "default_faces", "family_spec", "make_template", "motion_names",
+    "FAMILIES", "Dof", "Template", "default_faces", "family_spec", "keyframe_frames", "make_template", "motion_keyframes", "motion_names",
     "partial_pose", "sample_identity", "sample_poses", "self_intersects", "sequence", "sequence_params",
     "template_report", "with_identity",
 ]

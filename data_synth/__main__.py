@@ -6,7 +6,7 @@ import argparse
 import sys
 
 # options that only the procedural families take, with the keyword of make_dataset they set
-_PROCEDURAL_OPTIONS = {"faces": "faces", "frames": "frames", "scans": "n_scans", "partial_targets": "n_partial_targets",
+_PROCEDURAL_OPTIONS = {"rigid": "rigid", "faces": "faces", "frames": "frames", "scans": "n_scans", "partial_targets": "n_partial_targets",
                        "identities": "identities",
                        "holdout_identities": "holdout_identities", "holdout_poses": "holdout_poses",
                        "remeshed_faces": "remeshed_faces"}
@@ -39,6 +39,9 @@ def main(argv=None):
                     help="random poses per held-out identity (default: as many as identity 0 has in test)")
     mk.add_argument("--remeshed-faces", type=int, nargs="+", default=None, metavar="C",
                     help="also write every identity meshed again with about C faces (remeshed/faces_C.npz)")
+    mk.add_argument("--rigid", action="store_const", const=True, default=None,
+                    help="the rigid control family: no pose-dependent soft tissue and straight motions, on which "
+                         "polar Jacobian interpolation is exact (hand and body; the face is the same either way)")
     mk.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     from .dataset import make_dataset

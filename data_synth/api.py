@@ -17,9 +17,9 @@ import numpy as np
 
 from pandas_nb import cache
 from pandas_nb import mesh as pandas_mesh
-from pandas_nb.mesh import face_normals
+from pandas_nb.mesh import face_normals, vertex_normals
 
-from . import families, implicit, remesh
+from . import families, implicit, remesh, tissue
 from .implicit import project_to_surface
 from .remesh import mesh_implicit, min_angle_stats, topology_report
 from .skinning import distance_weights
@@ -72,7 +72,20 @@ def _mesh_rest_surface(spec, faces, quality_iterations, cache_dir):
     return V, F
 
 
-def make_template(family, faces=None, identity=None, quality_iterations=8, use_cache=True, cache_dir=None):
+def _soft_tissue(family, V, F, W, spec, rigid):
+    """``(tissue, stagger)`` of a template: the family's soft tissue (:mod:`data_synth.tissue`), or
+    ``(None, 0.0)`` for a rigid template or a family without it."""
+    if rigid or family not in tissue.SOFT_TISSUE:
+        return None, 0.0
+    inner, outer, stagger = tissue.SOFT_TISSUE[family]
+    fields = tissue.soft_tissue_fields(V, vertex_normals(V, F), W, spec.parents, spec.joints, spec.frames,
+                                       spec.dofs, inner, outer)
+    fields.flags.writeable = False
+    return fields, float(stagger)
+
+
+def make_template(family, faces=None, identity=None, quality_iterations=8, use_cache=True, cache_dir=None,
+                  rigid=False):
     """Mesh a family's rest shape and attach its skeleton and skinning weights.
 
     The result is cached in memory per ``(family, faces, identity, quality_iterations)`` and is
@@ -88,6 +101,8 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
         cache_dir: folder of the on-disk cache of meshed rest surfaces (keyed by a sha256 of the
             arguments and of the generator's source; re-checked on load). None: ``$PANDAS_NB_CACHE``
             or ``~/.cache/pandas_nb`` (see :func:`pandas_nb.cache.default_cache_dir`); False: off.
+        rigid: no soft tissue and straight motions (the control family on which polar Jacobian
+            interpolation is exact; :mod:`data_synth.tissue`). The face family is the same either way.
 
     Returns:
         :class:`data_synth.template.Template`.
@@ -99,7 +114,9 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
     if faces is None:
         faces = spec.default_faces
     faces = check_int("faces", faces, 4)
-    key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations))
+    if not isinstance(rigid, (bool, np.bool_)):
+        raise ValueError(f"rigid must be True or False, got {rigid!r}")
+    key = (family, int(faces), tuple(sorted(spec.identity.items())), int(quality_iterations), bool(rigid))
     if use_cache and key in _CACHE:
         return _CACHE[key]
     V, F = _mesh_rest_surface(spec, int(faces), int(quality_iterations), cache_dir)
@@ -109,10 +126,12 @@ def make_template(family, faces=None, identity=None, quality_iterations=8, use_c
         D = np.stack([f(V) for f in spec.part_sdfs], 1)
         W = distance_weights(D, spec.blend_width)
     disp = np.stack([fn(V, W) for fn in spec.displacement_fns]) if spec.displacement_fns else np.zeros((0,) + V.shape)
+    fields, stagger = _soft_tissue(family, V, F, W, spec, rigid)
     T = Template(
         family=family, V=V, F=F, weights=W, part_names=list(spec.part_names), parents=spec.parents.astype(np.int64),
         joints=spec.joints, frames=spec.frames, dofs=list(spec.dofs), displacements=disp,
         part_groups=dict(spec.part_groups), motions=dict(spec.motions), identity=dict(spec.identity), sdf=spec.sdf,
+        tissue=fields, stagger=stagger,
     )
     for a in (T.V, T.F, T.weights, T.parents, T.joints, T.frames, T.displacements):
         a.flags.writeable = False
@@ -187,18 +206,52 @@ def motion_names(template):
 def sequence_params(template, name, frames):
     """(frames, P) parameters of motion ``name`` at ``t = linspace(0, 1, frames)``.
 
-    The motion's keyframes ``K (k, P)`` (first = rest) sit at ``t = i / (k - 1)``; in between
-    the joint angles (and deformer amplitudes) are interpolated linearly. This is the ground truth
-    "natural interpolation" the course compares methods against.
+    The motion's keyframes ``K (k, P)`` (first = rest) sit at ``t = i / (k - 1)``. Between two
+    keyframes every joint angle (and deformer amplitude) goes from one value to the next linearly in
+    its own time window (:func:`data_synth.tissue.staggered`): proximal joints first, distal joints
+    last, by the template's ``stagger``; a rigid template (``stagger = 0``) moves every dof along the
+    straight line. This is the ground truth "natural interpolation" the course compares methods
+    against.
     """
     if name not in template.motions:
         raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
     if not isinstance(frames, (int, np.integer)) or frames < 2:
         raise ValueError(f"frames must be an integer >= 2, got {frames!r}")
     K = template.motions[name]
-    tk = np.linspace(0, 1, len(K))
     t = np.linspace(0, 1, frames)
-    return np.stack([np.interp(t, tk, K[:, j]) for j in range(K.shape[1])], 1)
+    if template.stagger == 0.0:
+        tk = np.linspace(0, 1, len(K))
+        return np.stack([np.interp(t, tk, K[:, j]) for j in range(K.shape[1])], 1)
+    depths = template.dof_depths
+    out = np.empty((frames, K.shape[1]))
+    for f, tf in enumerate(t):
+        seg = min(int(np.floor(tf * (len(K) - 1))), len(K) - 2)
+        u = tf * (len(K) - 1) - seg
+        a, b = K[seg], K[seg + 1]
+        out[f] = a + tissue.staggered(u, depths, a != b, template.stagger) * (b - a)
+    return out
+
+
+def keyframe_frames(template, name, frames):
+    """The smallest frame count ``>= frames`` at which every keyframe of motion ``name`` falls on a
+    frame: ``(k - 1) * ceil((frames - 1) / (k - 1)) + 1`` for ``k`` keyframes (9 frames for 2, 3 or 5
+    keyframes; 10 for 4)."""
+    if name not in template.motions:
+        raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
+    k = len(template.motions[name]) - 1
+    return k * int(np.ceil((int(frames) - 1) / k)) + 1
+
+
+def motion_keyframes(template, frames):
+    """Frame indices of the keyframes of every motion of ``template`` sampled at ``frames`` frames:
+    name -> list (first 0, last ``frames - 1``), for the motions whose keyframes fall on frames
+    (``frames - 1`` a multiple of their keyframe count minus one; see :func:`keyframe_frames`)."""
+    out = {}
+    for name, K in template.motions.items():
+        step, rem = divmod(int(frames) - 1, len(K) - 1)
+        if rem == 0 and step > 0:
+            out[name] = [i * step for i in range(len(K))]
+    return out
 
 
 def sequence(template, name, frames):
@@ -280,11 +333,13 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
     else:
         W = distance_weights(np.stack([f(X) for f in new.part_sdfs], 1), new.blend_width)
     disp = np.stack([fn(X, W) for fn in new.displacement_fns]) if new.displacement_fns else np.zeros((0,) + X.shape)
+    fields, stagger = _soft_tissue(template.family, X, template.F, W, new, template.tissue is None)
+    stagger = template.stagger  # keep the template's own timing (it may differ from the family's)
     T = Template(
         family=template.family, V=X, F=template.F, weights=W, part_names=list(new.part_names),
         parents=new.parents.astype(np.int64), joints=new.joints, frames=new.frames, dofs=list(new.dofs),
         displacements=disp, part_groups=dict(new.part_groups), motions=dict(new.motions),
-        identity=dict(new.identity), sdf=new.sdf,
+        identity=dict(new.identity), sdf=new.sdf, tissue=fields, stagger=stagger,
     )
     for a in (T.V, T.weights, T.joints, T.frames, T.displacements):
         a.flags.writeable = False

@@ -19,7 +19,8 @@ from tqdm.auto import tqdm
 from pandas_nb.dataset import save_dataset, save_npz
 from pandas_nb.mesh import write_ply
 
-from .api import FAMILIES, default_faces, make_template, partial_pose, sample_poses, sequence, with_identity
+from .api import (FAMILIES, default_faces, keyframe_frames, make_template, motion_keyframes, partial_pose,
+                  sample_poses, sequence, with_identity)
 from .families import IDENTITY_RANGES, sample_identity
 from .ict import ICT_FAMILY, make_ict_dataset
 from .scan import scan
@@ -46,10 +47,15 @@ class DatasetOptions:
         holdout_identities: number H of held-out identities (>= 0).
         holdout_poses: random poses per held-out identity (>= 1; None: as many as identity 0 has
             in test).
-        frames: frames per named motion (>= 2).
+        frames: frames per named motion (>= 2); on the default (staggered) data a motion gets the
+            fewest frames from ``frames`` on that put each of its keyframes on a frame
+            (:func:`data_synth.api.keyframe_frames`).
         n_scans: scans of the first test poses of each identity (>= 0).
         n_partial_targets: test poses of each identity whose partial poses are stored (>= 0).
         remeshed_faces: face counts of the remeshed copies (each >= 4, distinct, none the dataset's own).
+        rigid: the rigid control family, the data as it was before soft tissue (byte for byte): no soft
+            tissue, straight motions (see :mod:`data_synth.tissue`), and partial poses taken from the
+            test pose itself (its parts' ancestors not put at rest, no ``target`` stored).
 
     Raises:
         ValueError: a count that is not an integer in its range, or repeated remeshed counts.
@@ -64,9 +70,12 @@ class DatasetOptions:
     n_scans: int = 4
     n_partial_targets: int = 2
     remeshed_faces: tuple = ()
+    rigid: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
+        if not isinstance(self.rigid, (bool, np.bool_)):
+            raise ValueError(f"rigid must be True or False, got {self.rigid!r}")
         for name, low in (("identities", 1), ("holdout_identities", 0), ("frames", 2), ("n_scans", 0),
                           ("n_partial_targets", 0)):
             set_(self, name, check_int(name, getattr(self, name), low))
@@ -116,24 +125,38 @@ def _write_identity_extras(to, T, i, params, targets, tag):
     out, frames, family = to.out, to.options.frames, T.family
     seqs = {}
     for name in sorted(T.motions):
-        P, S = sequence(T, name, frames)
+        # staggered paths bend between keyframes: put every keyframe on a frame, and say where
+        n_frames = keyframe_frames(T, name, frames) if T.stagger else frames
+        P, S = sequence(T, name, n_frames)
         f = _identity_file(f"sequences/{name}.npz", i)
         save_npz(os.path.join(out, f), {"V": S.astype(np.float32), "params": P.astype(np.float32),
-                                        "t": np.linspace(0, 1, frames).astype(np.float32)})
-        seqs[name] = {"file": f, "frames": int(frames), **tag}
-    items, PV, PP, PM = [], [], [], []
+                                        "t": np.linspace(0, 1, n_frames).astype(np.float32)})
+        seqs[name] = {"file": f, "frames": int(n_frames), **tag}
+        if T.stagger:
+            seqs[name]["keyframes"] = motion_keyframes(T, n_frames)[name]
+    items, PV, PP, PM, PT = [], [], [], [], []
     for j in targets[:to.options.n_partial_targets]:
         for g in PARTIAL_GROUPS[family]:
-            q, X, m = partial_pose(T, params[j], g)
+            # the local target: pose j with the group's ancestors at rest, so that the masked region
+            # moves the same way in the target and in the partial pose (its ground truth); the rigid
+            # control family keeps its data as it was: the partial pose of pose j itself
+            legacy = to.options.rigid
+            full = params[j] if legacy else np.where(np.isin([d.part for d in T.dofs], T.ancestor_parts(g)), 0.0, params[j])
+            q, X, m = partial_pose(T, full, g)
             items.append({"name": f"{g}_pose{j}", "parts": [g], "affected_parts": [T.part_names[a] for a in T.affected_parts(g)],
                           "pose_index": int(j), "row": len(items), **tag})
+            if not legacy:
+                items[-1]["ancestors_at_rest"] = [T.part_names[a] for a in T.ancestor_parts(g)]
+                PT.append(T.pose(full))
             PV.append(X)
             PP.append(q)
             PM.append(m)
     partials = {"file": _identity_file("partials/partials.npz", i), "items": items}
     if items:
-        save_npz(os.path.join(out, partials["file"]), {"V": np.array(PV, np.float32), "params": np.array(PP, np.float32),
-                                                      "mask": np.array(PM, np.float32)})
+        arrays = {"V": np.array(PV, np.float32), "params": np.array(PP, np.float32), "mask": np.array(PM, np.float32)}
+        if PT:
+            arrays["target"] = np.array(PT, np.float32)
+        save_npz(os.path.join(out, partials["file"]), arrays)
     scans = []
     desc = f"{family} scans" + (f" (identity {i})" if i else "")
     for k, j in enumerate(tqdm(targets[:to.options.n_scans], desc=desc, disable=not to.progress)):
@@ -272,11 +295,11 @@ def make_dataset(family, n, seed, out, options=None, *, progress=True, **fields)
     seed = check_int("seed", seed, 0)
     K, H, faces, remeshed_faces = opts.identities, opts.holdout_identities, opts.faces, list(opts.remeshed_faces)
     check_split_size(n, K)
-    T = make_template(family, faces=faces, identity=opts.identity)
+    T = make_template(family, faces=faces, identity=opts.identity, rigid=opts.rigid)
     own_faces = default_faces(family) if faces is None else int(faces)
     if own_faces in remeshed_faces:
         raise ValueError(f"remeshed face counts must differ from the dataset's own ({own_faces}), got {remeshed_faces}")
-    remeshed = {c: make_template(family, faces=c, identity=T.identity) for c in remeshed_faces}
+    remeshed = {c: make_template(family, faces=c, identity=T.identity, rigid=opts.rigid) for c in remeshed_faces}
     multi = K > 1 or H > 0
     templates, V, params, idn_index, sources, splits, M = _sample_shapes(T, n, seed, opts, progress)
     os.makedirs(out, exist_ok=True)
@@ -295,6 +318,8 @@ def make_dataset(family, n, seed, out, options=None, *, progress=True, **fields)
                  "frames": int(opts.frames), "identity": T.identity, "limits": T.limits.tolist(),
                  "parents": T.parents.tolist(), "part_groups": T.part_groups,
                  "identities": int(K), "identity_names": sorted(IDENTITY_RANGES[family])}
+    if not opts.rigid:  # a rigid dataset's files stay those of the generator before soft tissue
+        generator.update(soft_tissue=T.tissue is not None, stagger=float(T.stagger))
     meta = {
         "seed": int(seed), "part_names": T.part_names, "dof_names": T.dof_names, "generator": generator,
         "sequences": per_identity[0]["sequences"], "partials": per_identity[0]["partials"],

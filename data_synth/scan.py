@@ -80,7 +80,7 @@ def scan(template, params, seed, faces=None, noise=0.002, holes=2, hole_radius=0
     if faces == len(template.F):
         raise ValueError("a scan needs another density than the template: choose faces != len(template.F)")
     rng = np.random.default_rng(seed)
-    S = make_template(template.family, faces=int(faces), identity=template.identity)
+    S = make_template(template.family, faces=int(faces), identity=template.identity, rigid=template.rigid)
     X = template.pose(params)
     V = S.pose(params)
     F = np.array(S.F)

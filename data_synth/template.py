@@ -5,6 +5,14 @@ vector ``params (P,)`` with one entry per degree of freedom (``dof_names``): a j
 radians (rotation of a part about one of its joint axes) or the amplitude of a displacement
 deformer (face family). ``params = 0`` is the rest shape ``V``. Each degree of freedom belongs to
 one part; parts form a tree (``parents``), and a part's rigid map composes its ancestors'.
+
+By default the hand and the body also carry pose-dependent soft tissue (``tissue``: corrective
+displacements, non-linear in the joint angles, added to the rest shape before skinning, as SMPL's
+pose blend shapes are) and staggered motions (``stagger``: within a motion, proximal joints start
+first and distal joints finish last, so the path between two keyframes is not a straight line in
+joint-angle space). A template made with ``rigid=True`` has neither: its parts are rigidly skinned
+and its motions are straight lines, the control family on which polar Jacobian interpolation is exact
+(see ``docs/data_synth.md``).
 """
 
 from __future__ import annotations
@@ -47,6 +55,11 @@ class Template:
         motions: name -> (K, P) keyframes of a named motion (first keyframe is rest).
         identity: the identity parameters the template was built with.
         sdf: the implicit function of the rest surface, callable (k,3) -> (k,), or None.
+        tissue: (2, P, n, 3) float64 soft-tissue correctives, or None (rigid): a rotation ``a`` of
+            dof ``k`` adds ``(1 - cos a) * tissue[0, k]`` to the rest shape before skinning when
+            ``a > 0``, and ``(1 - cos a) * tissue[1, k]`` when ``a < 0``.
+        stagger: in [0, 1): the share of a motion segment by which the most distal moving joint
+            starts after the most proximal one (0: straight lines in joint-angle space).
     """
 
     family: str
@@ -63,6 +76,39 @@ class Template:
     motions: dict = field(default_factory=dict)
     identity: dict = field(default_factory=dict)
     sdf: object = None
+    tissue: np.ndarray | None = None
+    stagger: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 <= float(self.stagger) < 1.0:
+            raise ValueError(f"stagger must be in [0, 1), got {self.stagger}")
+        if self.tissue is not None and np.shape(self.tissue) != (2, len(self.dofs)) + np.shape(self.V):
+            raise ValueError(f"tissue must have shape (2, {len(self.dofs)}, {len(self.V)}, 3), got {np.shape(self.tissue)}")
+
+    @property
+    def rigid(self):
+        """True when the template has no soft tissue and straight motions (the control family)."""
+        return self.tissue is None and self.stagger == 0.0
+
+    @property
+    def dof_depths(self):
+        """(P,) int64 depth in the part tree of each dof's part (the root part has depth 0)."""
+        depth = np.zeros(len(self.parents), np.int64)
+        for j, pa in enumerate(self.parents):  # parents precede children
+            if pa >= 0:
+                depth[j] = depth[pa] + 1
+        return np.array([depth[d.part] for d in self.dofs], np.int64)
+
+    def ancestor_parts(self, parts):
+        """Indices of the strict ancestors of ``parts`` (the parts whose motion they inherit)."""
+        sel = set(self.part_indices(parts))
+        out = set()
+        for j in sel:
+            pa = int(self.parents[j])
+            while pa >= 0:
+                out.add(pa)
+                pa = int(self.parents[pa])
+        return sorted(out - sel)
 
     @property
     def labels(self):
@@ -164,6 +210,10 @@ class Template:
         for k, d in enumerate(self.dofs):
             if d.kind == "disp":
                 X += P[:, k, None, None] * self.displacements[d.axis][None]
+        if self.tissue is not None:
+            bend = 1.0 - np.cos(P)  # exactly 0 at rest; only rotation dofs have non-zero fields
+            X += np.einsum("bk,knd->bnd", np.where(P > 0, bend, 0.0), self.tissue[0])
+            X += np.einsum("bk,knd->bnd", np.where(P < 0, bend, 0.0), self.tissue[1])
         R, t = forward_kinematics(self.parents, self.joints, self.frames, self.angles(P))
         Xs = np.empty_like(X)
         for b in range(len(P)):  # DQS per pose keeps memory at (n, J, 4)

@@ -9,8 +9,11 @@ A dataset is a folder with
   optional ``labels (n,) int32`` (part of every vertex), ``params (N, P) float32`` (pose
   parameters), ``weights (n, J) float32`` (skinning weights);
 - ``sequences/NAME.npz`` (``V (K, n, 3)``, ``params (K, P)``, ``t (K,)``), one per named motion;
-- ``partials/partials.npz`` (``V (K, n, 3)``, ``params (K, P)``, ``mask (K, n)``), described
-  row by row in ``dataset.json["partials"]["items"]``;
+  its entry in ``dataset.json["sequences"]`` may list the motion's ``keyframes`` (frame indices,
+  first and last included) when the path between them is not a straight line;
+- ``partials/partials.npz`` (``V (K, n, 3)``, ``params (K, P)``, ``mask (K, n)``, and optionally
+  ``target (K, n, 3)``, the full pose the partial pose was taken from), described row by row in
+  ``dataset.json["partials"]["items"]``;
 - ``scans/scan_XXX.ply``: meshes with their own connectivity, each described in
   ``dataset.json["scans"]`` by its file, the pose index it came from and the rigid map
   ``x_scan = R x + t`` applied to it (so ``R^T (x_scan - t)`` is back in the dataset's frame).
@@ -206,8 +209,9 @@ class Dataset:
     @property
     def partials(self):
         """list of dicts: ``name``, ``parts``, ``affected_parts``, ``pose_index`` (the full target in V),
-        ``V (n,3)`` the partial pose, ``params (P,)``, ``mask (n,)`` weight on the affected parts
-        (identity 0's; see :meth:`partials_of`)."""
+        ``V (n,3)`` the partial pose, ``params (P,)``, ``mask (n,)`` weight on the affected parts,
+        ``target (n, 3)`` the full pose it was taken from, or None in datasets that do not store it
+        (then the target is ``V[pose_index]``) (identity 0's; see :meth:`partials_of`)."""
         return self.partials_of(0)
 
     @property
@@ -262,6 +266,12 @@ class Dataset:
         ent = self._identity_entry(identity).get("sequences", {})
         return {name: _load_npz(os.path.join(self.path, e["file"]))["params"].astype(np.float64)
                 for name, e in sorted(ent.items())}
+
+    def sequence_keyframes_of(self, identity):
+        """dict name -> list of keyframe frame indices of the sequences of ``identity`` that list
+        them (staggered motions, whose paths bend between keyframes); others are not in the dict."""
+        ent = self._identity_entry(identity).get("sequences", {})
+        return {name: [int(k) for k in e["keyframes"]] for name, e in sorted(ent.items()) if "keyframes" in e}
 
     def partials_of(self, identity):
         """The partial poses of ``identity`` (same dicts as :attr:`partials`; their ``pose_index`` is
@@ -329,7 +339,8 @@ def _load_partials(path, ent):
             r = it["row"]
             d = dict(it)
             d.update(V=z["V"][r].astype(np.float64), params=z["params"][r].astype(np.float64),
-                     mask=z["mask"][r].astype(np.float64))
+                     mask=z["mask"][r].astype(np.float64),
+                     target=z["target"][r].astype(np.float64) if "target" in z else None)
             out.append(d)
     return out
 

@@ -1,6 +1,8 @@
 """data_synth: templates, skinning, poses, sequences, partial poses, scans, CLI determinism."""
 
 
+import dataclasses
+
 import igl
 import numpy as np
 import pytest
@@ -22,6 +24,12 @@ FAMILIES = data_synth.FAMILIES
 @pytest.fixture(scope="module", params=FAMILIES)
 def tmpl(request):
     return data_synth.make_template(request.param, faces=SMALL_FACES[request.param])
+
+
+@pytest.fixture(scope="module", params=FAMILIES)
+def rigid_tmpl(request):
+    """The rigid control family (no soft tissue, straight motions)."""
+    return data_synth.make_template(request.param, faces=SMALL_FACES[request.param], rigid=True)
 
 
 def _check_surface(T, faces):
@@ -121,8 +129,9 @@ def test_forward_kinematics_two_joint_chain():
     np.testing.assert_allclose(R[0, 1] @ tip + t[0, 1], expect, atol=1e-12)
 
 
-def test_rigid_vertices_follow_their_part(tmpl):
-    """Vertices with weight 1 on a part move by exactly that part's forward-kinematics map."""
+def test_rigid_vertices_follow_their_part(rigid_tmpl):
+    """Rigid family: vertices with weight 1 on a part move by exactly that part's forward-kinematics map."""
+    tmpl = rigid_tmpl
     p = data_synth.sample_poses(tmpl, 1, np.random.default_rng(2))[0]
     X = tmpl.pose(p)
     Vd = np.array(tmpl.V)
@@ -145,7 +154,8 @@ def test_rigid_vertices_follow_their_part(tmpl):
 EDGE_BOUNDS = {"hand": (1e-9, 0.25), "body": (0.02, 0.3), "face": (1e-9, 0.1)}
 
 
-def test_edge_length_change_bound(tmpl):
+def test_edge_length_change_bound(rigid_tmpl):
+    tmpl = rigid_tmpl
     E = igl.edges(tmpl.F)
     P = data_synth.sample_poses(tmpl, 20, np.random.default_rng(3))
     X = tmpl.pose(P)
@@ -187,7 +197,9 @@ def test_partial_pose_is_local(tmpl, k):
         assert tmpl.part_names.index("thumb_3") in aff and tmpl.part_names.index("thumb_1") not in aff
 
 
-def test_sequences_are_joint_angle_interpolation(tmpl):
+def test_sequences_are_joint_angle_interpolation(rigid_tmpl):
+    """Rigid family: motions are straight lines in joint-angle space between their keyframes."""
+    tmpl = rigid_tmpl
     for name in data_synth.motion_names(tmpl):
         K = tmpl.motions[name]
         frames = 2 * (len(K) - 1) + 1  # keyframes at even frames, midpoints at odd ones
@@ -359,3 +371,122 @@ def test_with_identity_keeps_connectivity(tmp_path):
     for i in range(9):
         Ui = data_synth.with_identity(T, dict(zip(names, ident[i].astype(float))))
         np.testing.assert_allclose(d.V[i], Ui.pose(d.params[i]), atol=1e-4)
+
+
+# ------------------------------------------------------------------ soft tissue and staggered motions
+
+
+def test_face_is_the_same_either_way():
+    a = data_synth.make_template("face", faces=SMALL_FACES["face"])
+    b = data_synth.make_template("face", faces=SMALL_FACES["face"], rigid=True)
+    assert a.rigid and b.rigid and a.tissue is None
+    P = data_synth.sample_poses(a, 3, np.random.default_rng(0))
+    np.testing.assert_array_equal(a.pose(P), b.pose(P))
+
+
+@pytest.mark.parametrize("family", ["hand", "body"])
+def test_soft_tissue_bulges_inside_a_bent_joint(family):
+    """Soft tissue: rest exact; at a bend the flesh moves out on the inside of the joint and in on
+    the outside, by at most ``inner`` limb radii at a 90 degree bend (a few percent of the limb's
+    width), and non-linearly in the angle; a vertex with no weight on the bent part or its
+    descendants does not move with it."""
+    from data_synth.tissue import SOFT_TISSUE, limb_radius
+    from pandas_nb.mesh import vertex_normals
+
+    soft = data_synth.make_template(family, faces=SMALL_FACES[family])
+    rigid = data_synth.make_template(family, faces=SMALL_FACES[family], rigid=True)
+    assert not soft.rigid and rigid.rigid and soft.stagger == SOFT_TISSUE[family][2]
+    np.testing.assert_array_equal(soft.pose(np.zeros(soft.n_params)), soft.V)
+    name = {"hand": "index_pip_flex", "body": "elbow_l_flex"}[family]
+    k = soft.dof_names.index(name)
+    d = soft.dofs[k]
+    j = d.part
+    p = np.zeros(soft.n_params)
+    p[k] = np.pi / 2 if d.hi >= np.pi / 2 else d.hi
+    # the corrective in the rest frame: difference of the rest-space shapes before skinning
+    C = soft.tissue[0, k]
+    N = vertex_normals(soft.V, soft.F)
+    inside = -soft.frames[j][:, 2]
+    s = N @ inside
+    near = np.linalg.norm(C, axis=1) > 0
+    assert near.sum() > 10
+    assert ((C * N).sum(1)[near & (s > 0.3)] > 0).all()     # bulge on the inside
+    assert ((C * N).sum(1)[near & (s < -0.3)] < 0).all()    # thinning on the outside
+    rho = limb_radius(soft.V, soft.weights, soft.parents, soft.joints, j)
+    inner = SOFT_TISSUE[family][0]
+    assert np.linalg.norm(C, axis=1).max() <= inner * rho * (1 + 1e-9)
+    assert np.linalg.norm(C, axis=1).max() >= 0.5 * inner * rho
+    # posed: the difference to the rigid family is (1 - cos a) C, skinned, so it grows faster than a
+    def gap(a):
+        q = np.zeros(soft.n_params)
+        q[k] = a
+        return np.linalg.norm(soft.pose(q) - rigid.pose(q), axis=1).max()
+    a = 0.5 * p[k]
+    np.testing.assert_allclose(gap(2 * a) / gap(a), (1 - np.cos(2 * a)) / (1 - np.cos(a)), rtol=0.02)
+    # a vertex with no weight on the bent part or its descendants never moves with it
+    moved = soft.part_mask([soft.part_names[j]])
+    np.testing.assert_array_equal(soft.pose(p)[moved == 0], rigid.pose(p)[moved == 0])
+
+
+@pytest.mark.parametrize("family", ["hand", "body"])
+def test_staggered_motions_keep_keyframes_and_bend_between(family):
+    """Default motions: keyframes exact, proximal joints ahead of distal ones, and the path is not
+    the straight line between keyframes; the dataset's keyframe frames are the nearest frames."""
+    T = data_synth.make_template(family, faces=SMALL_FACES[family])
+    depth = T.dof_depths
+    name = {"hand": "fist", "body": "jump"}[family]
+    K = T.motions[name]
+    frames = 4 * (len(K) - 1) + 1
+    P, _ = data_synth.sequence(T, name, frames)
+    np.testing.assert_allclose(P[::4], K, atol=1e-12)
+    straight = 0.5 * (K[0] + K[1])
+    mid = P[2]
+    assert np.abs(mid - straight).max() > 0.05
+    moving = K[0] != K[1]
+    prog = (mid - K[0])[moving] / (K[1] - K[0])[moving]
+    d = depth[moving]
+    assert prog[d == d.min()].min() > prog[d == d.max()].max()
+    assert data_synth.motion_keyframes(T, frames)[name] == list(range(0, frames, 4))
+    # 9 frames put the keyframes of 2, 3 or 5 on frames, not those of 4 (the jump): it gets 10
+    assert data_synth.keyframe_frames(T, name, 9) == (9 if family == "hand" else 10)
+    assert (name in data_synth.motion_keyframes(T, 9)) is (family == "hand")
+    assert data_synth.motion_keyframes(T, 10)[name] == ([0, 9] if family == "hand" else [0, 3, 6, 9])
+
+
+def test_oracle_jacobian_interpolation_is_not_exact_on_the_default_families():
+    """Issue 20's goal: on the default hand and body, polar Jacobian interpolation given the
+    in-between's endpoints in correspondence is no longer exact: its median in-between error over
+    the named motions (keyframe to keyframe, 9 frames or 10 for 4 keyframes) is at least 0.3% RMS/diag;
+    on the rigid control family it stays at most 0.1% (nearly exact: what is left comes from the
+    blend zones between parts and from turns past 180 degrees)."""
+    from pandas_nb.baselines import BaselineInterpolator
+    from pandas_nb.evaluate.experiments import keyframe_segments
+    from pandas_nb.metrics import rms_over_diag
+
+    for family in ("hand", "body"):
+        med = {}
+        for rigid in (False, True):
+            T = data_synth.make_template(family, rigid=rigid)
+            errs = []
+            for name in sorted(T.motions):
+                frames = data_synth.keyframe_frames(T, name, 9)
+                _, S = data_synth.sequence(T, name, frames)
+                for a, b in keyframe_segments(data_synth.motion_keyframes(T, frames)[name]):
+                    ts = (np.arange(a + 1, b) - a) / (b - a)
+                    X = BaselineInterpolator("jacobian_interp", S[a], S[b], T.F).frames(ts)
+                    errs += [rms_over_diag(x - x.mean(0) + g.mean(0), g) for x, g in zip(X, S[a + 1:b])]
+            med[rigid] = float(np.median(errs))
+        assert med[False] >= 0.003, (family, med)
+        assert med[True] <= 0.001, (family, med)
+
+
+def test_other_identities_keep_the_templates_soft_tissue_or_its_absence():
+    soft = data_synth.make_template("hand", faces=SMALL_FACES["hand"])
+    idn = {"scale": 1.05, "finger_length": 0.95}
+    a = data_synth.with_identity(soft, idn)
+    b = data_synth.with_identity(data_synth.make_template("hand", faces=SMALL_FACES["hand"], rigid=True), idn)
+    assert a.tissue is not None and a.stagger == soft.stagger and b.rigid
+    assert a.tissue.shape == soft.tissue.shape and not np.array_equal(a.tissue, soft.tissue)  # rebuilt on the new shape
+    np.testing.assert_array_equal(a.pose(np.zeros(a.n_params)), a.V)
+    with pytest.raises(ValueError, match="stagger must be in"):
+        dataclasses.replace(soft, stagger=1.0)

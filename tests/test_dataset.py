@@ -50,6 +50,17 @@ def test_load_generated_dataset(hand_ds):
     q, X, m = data_synth.partial_pose(T, d.params[p0["pose_index"]], p0["parts"])
     np.testing.assert_allclose(p0["V"], X, atol=1e-5)
     np.testing.assert_allclose(p0["mask"], m, atol=1e-6)
+    # each item's own target is its test pose with the parts' ancestors at rest: inside the moved
+    # region (weight 1 on the affected parts) it is the partial pose exactly, unlike the test pose
+    for it in d.partials:
+        anc = [T.part_names.index(a) for a in it["ancestors_at_rest"]]
+        assert anc == T.ancestor_parts(it["parts"]) and T.part_names.index("palm") in anc
+        full = np.where(np.isin([dof.part for dof in T.dofs], anc), 0.0, d.params[it["pose_index"]])
+        np.testing.assert_allclose(it["target"], T.pose(full), atol=1e-5)
+        inside = it["mask"] > 1 - 1e-6
+        assert inside.sum() > 10
+        np.testing.assert_allclose(it["target"][inside], it["V"][inside], atol=1e-5)
+        assert np.abs(d.V[it["pose_index"]][inside] - it["V"][inside]).max() > 1e-3   # the wrist moved it
     with pytest.raises(ValueError, match="unknown split"):
         d.split("holdout")
 
@@ -301,3 +312,28 @@ def test_mesh_folder_clean_drops_the_same_faces_and_vertices_everywhere(tmp_path
         save_mesh(tmp_path / "m" / f"pose_{i:02d}.obj", V2[i], Fn)
     with pytest.raises(ValueError, match="non-manifold edges .*repair this mesh"):
         load_dataset(tmp_path / "m", clean=True)
+
+
+def test_rigid_datasets_keep_the_files_of_the_generator_before_soft_tissue(tmp_path):
+    """``rigid=True``: no keyframes, no stored local targets, no soft-tissue fields in dataset.json, and
+    the partial poses are those of the test poses themselves; the default stores all three."""
+    import json
+
+    from data_synth.dataset import make_dataset
+
+    for rigid in (True, False):
+        out = tmp_path / f"r{int(rigid)}"
+        make_dataset("hand", 10, 0, str(out), faces=SMALL_FACES["hand"], frames=3, n_scans=0, n_partial_targets=1,
+                     rigid=rigid, progress=False)
+        meta = json.loads((out / "dataset.json").read_text())
+        d = load_dataset(str(out))
+        assert ("stagger" in meta["generator"]) is not rigid
+        assert bool(d.sequence_keyframes_of(0)) is not rigid
+        assert all((p["target"] is None) is rigid for p in d.partials)
+        if rigid:
+            T = data_synth.make_template("hand", faces=SMALL_FACES["hand"], rigid=True)
+            for p in d.partials:
+                np.testing.assert_allclose(p["V"], data_synth.partial_pose(T, d.params[p["pose_index"]], p["parts"])[1],
+                                           atol=1e-5)
+    with pytest.raises(ValueError, match="rigid must be True or False"):
+        make_dataset("hand", 10, 0, str(tmp_path / "bad"), rigid="yes", progress=False)

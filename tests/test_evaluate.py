@@ -22,6 +22,7 @@ from pandas_nb.evaluate import (
     EvalSettings,
     companion_checkpoints,
     evaluate,
+    keyframe_segments,
     motion_segments,
     remeshes,
 )
@@ -103,11 +104,16 @@ def test_reconstruction_and_scan_records_equal_a_direct_computation(hand_data, r
 
 
 @pytest.mark.slow
-def test_interpolation_scores_the_inner_frames_of_each_linear_run(hand_data, result):
+def test_interpolation_scores_the_inner_frames_of_each_keyframe_run(hand_data, result):
+    """The default (staggered) motions bend between keyframes: the dataset lists the keyframes and
+    every run from one to the next is scored (not the linear runs of the parameters)."""
     F, S = hand_data.F, hand_data.source
+    keys = hand_data.sequence_keyframes_of(0)
+    assert set(keys) == set(hand_data.sequences) and keys["fist"] == [0, 4]
+    assert motion_segments(hand_data.sequence_params["fist"]) != [(0, 4)]   # the path bends
     rows, dist = [], []
     for motion, frames in sorted(hand_data.sequences.items()):
-        for a, b in motion_segments(hand_data.sequence_params[motion]):
+        for a, b in keyframe_segments(keys[motion]):
             ts = (np.arange(a + 1, b) - a) / (b - a)
             X = BaselineInterpolator("linear", frames[a], frames[b], F).frames(ts)
             rows += [M.rms_over_diag(x - x.mean(0) + g.mean(0), g) for x, g in zip(X, frames[a + 1:b])]

@@ -31,7 +31,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     evaluation dataset already in place: tables, figures, the claims it can check."""
     import shutil
 
-    from tools.results import build, dataset_command, families
+    from tools.results import EVAL_RIGID, build, dataset_command, families
 
     ck = tmp_path / "ck"
     save_checkpoint(ck / "hand.pt", random_model(3, std=0.05))
@@ -44,6 +44,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     cmd = dataset_command("hand", work / "hand-eval")
     assert cmd[cmd.index("--n") + 1] == "120" and cmd[cmd.index("--remeshed-faces") + 1] == "2000"
     assert cmd[cmd.index("--holdout-identities") + 1] == "2"
+    assert ("--rigid" in cmd) is EVAL_RIGID   # the shipped models' data until they are retrained
     with pytest.raises(ValueError, match="no evaluation dataset"):
         dataset_command("my_meshes", work / "x", ck)
     (ck / "metrics.json").write_text(json.dumps({"my_meshes": {"dataset_command": "python -m my_tool --out DIR"}}))

@@ -91,12 +91,19 @@ def _thumbnails(V, F, labels, displacements, view):
                    size=(THUMBNAIL_INCHES, THUMBNAIL_INCHES), dpi=THUMBNAIL_DPI) for D in displacements]
 
 
+#: the synthetic galleries' data is the rigid control family (``data_synth make --rigid``), the data
+#: the shipped models were trained on; the retrain on the default families (issue 19) sets it to False
+RIGID = True
+
+
 def _synthetic(name: str, recipe: dict) -> dict:
+    args = ["--family", name, "--n", "3", "--seed", "0"] + (["--rigid"] if RIGID else [])
+    command = "python -m data_synth make " + " ".join(args)
     with tempfile.TemporaryDirectory() as tmp:
         with contextlib.redirect_stdout(io.StringIO()):  # the command prints the folder it wrote
-            status = data_synth_main(["make", "--family", name, "--n", "3", "--seed", "0", "--out", tmp, "--quiet"])
+            status = data_synth_main(["make", *args, "--out", tmp, "--quiet"])
         if status != 0:
-            raise ValueError(f"python -m data_synth make --family {name} --n 3 --seed 0 failed (exit {status})")
+            raise ValueError(f"{command} failed (exit {status})")
         ds = load_dataset(tmp)
         V, sequences = ds.source, ds.sequences
     missing = [m for m in recipe["targets"] if m not in sequences]
@@ -105,8 +112,8 @@ def _synthetic(name: str, recipe: dict) -> dict:
     D = np.stack([_farthest_frame(V, sequences[m]) - V for m in recipe["targets"]])
     return {"V": V, "F": ds.F, "labels": ds.labels, "part_names": ds.part_names, "regions": recipe["regions"],
             "target_names": list(recipe["targets"]), "displacements": D,
-            "description": f"python -m data_synth make --family {name} --n 3 --seed 0: its source; targets: its "
-                           "named motions at their frame farthest from the rest pose"}
+            "description": f"{command}: its source; targets: its named motions at their frame farthest from "
+                           "the rest pose"}
 
 
 def _ict_face(recipe: dict) -> dict:

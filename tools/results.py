@@ -43,6 +43,10 @@ __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families",
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
 #: poses each; 12 scans and the partial poses of 4 test poses per identity
 EVAL_DATA = {"n": 120, "seed": 1, "holdout_identities": 2, "holdout_poses": 12, "scans": 12, "partial_targets": 4}
+#: the evaluation datasets are the rigid control family (``data_synth make --rigid``) while the
+#: shipped models are those trained on it; the retrain on the default soft-tissue families (issue 19)
+#: sets this to False, so that models and evaluation share their data (docs/data_synth.md)
+EVAL_RIGID = True
 #: the remeshed variant the correspondence-free targets are built on (a density no training used:
 #: the hand trained on its 1250- and 2500-face variants, body and face on their own meshes)
 EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
@@ -106,7 +110,8 @@ EXPLAIN = {
                            "target by trimesh's `nricp_sumner` (what `linear` and `jacobian_interp` return at t = 1); "
                            "`arap` reaches the registered target from sparse handles; `input`: the aligned target "
                            "itself.",
-    "scan_interpolation": "Correspondence-free. Every linear run a..b of every named motion: the source mesh is frame a, "
+    "scan_interpolation": "Correspondence-free. Every segment a..b of every named motion (a linear run of the "
+                          "parameters; keyframe to keyframe where the dataset lists keyframes): the source mesh is frame a, "
                           "the target a scan-like copy of frame b in its own frame; learned models decode "
                           "`(1 - t) z_A + t z_scan` on the rest pose, the baselines go from frame a toward frame a "
                           "registered onto the aligned scan (`nricp_sumner`). Inner frames against the generator's.",
@@ -120,7 +125,8 @@ EXPLAIN = {
     "reconstruction": "The test poses decoded from their codes (learned models) or reached by ARAP from "
                       "sparse handles on the target; `linear` and `jacobian_interp` would return the target.",
     "interpolation": "Every in-between frame of every named motion, against the generator's frames: each run "
-                     "of frames along which the pose parameters change linearly is one problem from its "
+                     "of frames along which the pose parameters change linearly (keyframe to keyframe where the "
+                     "dataset lists keyframes: the default data's staggered paths) is one problem from its "
                      "first to its last frame. Learned models decode `(1 - t) z_A + t z_B` on the rest pose; "
                      "the baselines deform A towards B. Edge and area change are against the rest pose "
                      "(`ground_truth`: the generator's own).",
@@ -178,7 +184,8 @@ def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_D
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(n), "--seed", str(seed),
                 "--holdout-identities", str(e["holdout_identities"]), "--holdout-poses", str(e["holdout_poses"]),
                 "--scans", str(e["scans"]), "--partial-targets", str(e["partial_targets"]),
-                "--remeshed-faces", str(EVAL_REMESH[family]), "--out", str(out), "--quiet"]
+                "--remeshed-faces", str(EVAL_REMESH[family])] + (["--rigid"] if EVAL_RIGID else []) + [
+                "--out", str(out), "--quiet"]
     if family in SYNTHETIC:
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", "40", "--seed", str(seed),
                 "--out", str(out), "--quiet"]
@@ -795,11 +802,18 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "straight lines in joint-angle space through rigidly skinned parts, so polar Jacobian interpolation given "
           "the registered target is exact except past a 180 degree turn; the face's motions are linear "
           "displacement fields and ICT's partials are vertex blends, so `linear` is exact there. Those oracle "
-          "rows are labelled *exact by construction*. Pose-dependent soft tissue and non-straight joint paths "
-          "(issue 20, part 2) need new data and retrained models and are not in this pass.",
-          "- **Local ground truth.** A partial pose keeps the moved parts' parents at rest while the full target "
-          "also carries the parents' motion; every method pays for that difference (the `identity` rows are the "
-          "error of doing nothing).",
+          "rows are labelled *exact by construction*. This page's hand, body and face data is that rigid control "
+          "family (`data_synth make --rigid`), the data the shipped models were trained on. data_synth's default "
+          "now adds pose-dependent soft tissue and staggered joint paths (docs/data_synth.md): there the oracle "
+          "Jacobian interpolation's median in-between error, keyframe to keyframe, is 1.16% on the hand and 1.55% "
+          "on the body, against 0.068% and 0.093% on the rigid family (`python "
+          "benchmarks/bench_oracle_ground_truth.py`; a test keeps the default above 0.3% and the rigid family "
+          "below 0.1%). The page moves to the default data when the models are retrained on it (issue 19).",
+          "- **Local ground truth.** In these records a partial pose keeps the moved parts' parents at rest while "
+          "the full target also carries the parents' motion; every method pays for that difference (the "
+          "`identity` rows are the error of doing nothing). Default (not rigid) datasets store each partial "
+          "pose's own target, the test pose with the parts' ancestors at rest, and `evaluate` uses it "
+          "(docs/data_synth.md); this page's rigid data keeps the test pose as the target.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
           "- Only one training seed of each shipped model is evaluated here.", ""]

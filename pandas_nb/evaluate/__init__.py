@@ -100,7 +100,7 @@ from .cli import add_parser, run_cli
 from .context import (BASELINE_METHODS, COMPANIONS, LEARNED, METRICS, REFERENCES, REGISTRY, SHORT_SETTINGS, Context,
                       EvalSettings, Experiment, Outcome, experiment)
 from .evaluation import Evaluation, evaluate
-from .experiments import motion_segments, remeshes  # registers the experiments on registered ground truth, then
+from .experiments import keyframe_segments, motion_segments, remeshes  # registers the experiments on registered ground truth, then
 from .free import SCAN_CORRUPTION, TRAINING_CORRUPTION, register  # the correspondence-free track, then
 from .repository import (COMPANION_DIR, METRICS_TABLE, RESULTS_DIR, companion_checkpoints, recorded_metrics,
                          recorded_results)
@@ -117,6 +117,6 @@ __all__ = [
     "METRICS", "EvalSettings", "SHORT_SETTINGS", "Experiment", "experiment", "Context", "Outcome", "Evaluation",
     "evaluate", "evaluate_reconstruction", "evaluate_full_resolution", "partial_pose_scores", "COMPANION_DIR",
     "METRICS_TABLE", "RESULTS_DIR", "companion_checkpoints", "recorded_metrics", "recorded_results",
-    "motion_segments", "remeshes",
+    "keyframe_segments", "motion_segments", "remeshes",
     "with_local_features", "add_parser", "run_cli", "SCAN_CORRUPTION", "TRAINING_CORRUPTION", "register",
 ]

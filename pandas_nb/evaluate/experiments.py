@@ -20,7 +20,7 @@ from ..masks import mask_from_parts, vertex_to_face_mask
 from ..poisson import untouched_vertices
 from .context import Context, Outcome, centroid_aligned, experiment
 
-__all__ = ["motion_segments", "remeshes", "Segment", "motion_problems", "in_between_frames", "reconstruction",
+__all__ = ["motion_segments", "keyframe_segments", "remeshes", "Segment", "motion_problems", "in_between_frames", "reconstruction",
            "interpolation", "local", "local_binary", "scan", "remesh_code", "normal_ablation"]
 
 
@@ -79,12 +79,25 @@ class Segment:
         return (np.arange(self.a + 1, self.b) - self.a) / (self.b - self.a)
 
 
+def keyframe_segments(keyframes) -> list[tuple[int, int]]:
+    """Runs ``(a, b)`` between consecutive keyframe frames; a run without an inner frame is dropped.
+
+    >>> keyframe_segments([0, 3, 5, 6, 8])
+    [(0, 3), (3, 5), (6, 8)]
+    """
+    k = [int(x) for x in keyframes]
+    return [(a, b) for a, b in zip(k[:-1], k[1:]) if b - a >= 2]
+
+
 def motion_problems(ctx: Context) -> list[Segment]:
-    """Every linear run of every named motion (the motions: at most ``max_items``), in order."""
+    """Every segment of every named motion (the motions: at most ``max_items``), in order: from
+    one keyframe to the next where the dataset lists the keyframes (staggered paths, which bend in
+    between), else every linear run of the parameters (:func:`motion_segments`)."""
     ds = ctx.ds
-    runs = ctx.take((k, src, motion, ds.sequence_params_of(k)[motion])
+    runs = ctx.take((k, src, motion, ds.sequence_params_of(k)[motion], ds.sequence_keyframes_of(k).get(motion))
                     for k, src in ctx.identities for motion in sorted(ds.sequences_of(k)))
-    return [Segment(k, src, motion, a, b) for k, src, motion, params in runs for a, b in motion_segments(params)]
+    return [Segment(k, src, motion, a, b) for k, src, motion, params, keys in runs
+            for a, b in (keyframe_segments(keys) if keys is not None else motion_segments(params))]
 
 
 def _frames(ctx: Context, seg: Segment) -> np.ndarray:
@@ -170,7 +183,8 @@ def _local(ctx: Context, binary: bool, experiment_name: str) -> Outcome:
     if binary and ds.labels is None:
         return Outcome.skip("the dataset has no part labels for the binary masks")
     for k, src, item in partials:
-        S, T, GT = ds.V[src], ds.V[int(item["pose_index"])], item["V"]
+        S, GT = ds.V[src], item["V"]
+        T = item["target"] if item.get("target") is not None else ds.V[int(item["pose_index"])]
         if binary:
             mask = mask_from_parts(F, ds.labels, list(item.get("affected_parts") or item["parts"]),
                                    part_names=ds.part_names, rule="min")

@@ -203,7 +203,8 @@ def _input_scores(ctx: Context, tg: FreeTarget, GT, key) -> dict:
 
 @experiment("scan_interpolation", track="free")
 def scan_interpolation(ctx: Context) -> Outcome:
-    """Every linear run ``a .. b`` of every named motion: from frame ``a`` (the source mesh of the
+    """Every segment ``a .. b`` of every named motion (see
+    :func:`~pandas_nb.evaluate.experiments.motion_problems`): from frame ``a`` (the source mesh of the
     problem) toward a scan-like target of frame ``b``; the inner frames against the generator's."""
     from .experiments import motion_problems
 
@@ -256,13 +257,17 @@ def scan_local(ctx: Context) -> Outcome:
         S, GT = ds.V[src], item["V"]
         mask = binary_part_mask(F, ds.labels, ds.part_names, item.get("affected_parts") or item["parts"])
         inside = ~untouched_vertices(F, mask > 0, ctx.n)
-        tg = _target(ctx, k, src, pose)
+        if item.get("target") is None:
+            tg, reg_key = _target(ctx, k, src, pose), ("rest", k, pose)
+        else:  # the full pose with the parts' ancestors at rest: one target per item
+            tg = _target(ctx, k, src, (pose, int(item["row"])), X=item["target"])
+            reg_key = ("rest", k, pose, int(item["row"]))
         preds = {}
         for name, L in ctx.learned(src).items():
             t0 = time.perf_counter()
             preds[name] = L.decode(L.codes([(tg.aligned, tg.F)]), mask=mask)[0]
             ctx.clock("scan_local", name, t0)
-        R = _registered(ctx, ("rest", k, pose), S, tg, "scan_local")
+        R = _registered(ctx, reg_key, S, tg, "scan_local")
         for base in ctx.baselines:
             t0 = time.perf_counter()
             preds[base] = BaselineInterpolator(base, S, R, F, mask=mask, **ctx.arap_options).frame(1.0)
