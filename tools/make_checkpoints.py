@@ -232,6 +232,32 @@ def table_path(out_dir=None) -> Path:
     return METRICS_TABLE if out_dir is None else Path(out_dir) / "metrics.json"
 
 
+def with_overrides(rec: dict, model=(), train=()) -> dict:
+    """Recipe ``rec`` with ``KEY=VALUE`` settings (values in JSON: ``256``, ``0.05``, ``"mean"``)
+    merged into its ``model`` and ``train`` dicts: a trial of one change, without editing
+    :data:`RECIPES` (``--set`` and ``--train-set`` of the command).
+
+    >>> with_overrides({"model": {"lambda_j": 0.05}, "train": {"steps": 8000}}, ["code_dim=128"], ["steps=18000"])
+    {'model': {'lambda_j': 0.05, 'code_dim': 128}, 'train': {'steps': 18000}}
+
+    Raises:
+        ValueError: a setting without ``=`` or with a value that is not JSON.
+    """
+    out = dict(rec)
+    for part, sets in (("model", model), ("train", train)):
+        merged = dict(out.get(part) or {})
+        for kv in sets:
+            key, eq, value = kv.partition("=")
+            if not eq or not key:
+                raise ValueError(f"make_checkpoints: a setting is KEY=VALUE, got {kv!r}")
+            try:
+                merged[key] = json.loads(value)
+            except json.JSONDecodeError as e:
+                raise ValueError(f"make_checkpoints: {kv!r}: the value is not JSON ({e.msg}); quote strings as \"...\"") from None
+        out[part] = merged
+    return out
+
+
 def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progress: bool = True,
                     cache_dir=None, curves_dir=None) -> dict:
     """Generate the dataset of recipe ``name`` in ``work_dir``, train, write the checkpoint
@@ -446,6 +472,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--work", default="runs/checkpoint-data", help="folder for the generated datasets")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     p.add_argument("--cache-dir", default=None, help="operator cache folder")
+    p.add_argument("--set", dest="model_sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="a model setting for this run (JSON value, e.g. code_dim=128); needs --out")
+    p.add_argument("--train-set", dest="train_sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="a training setting for this run (JSON value, e.g. steps=18000); needs --out")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--data", default=None, help=argparse.SUPPRESS)
@@ -457,12 +487,20 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
+    overrides = (args.model_sets, args.train_sets)
+    if (args.model_sets or args.train_sets) and args.out is None:
+        p.error("--set and --train-set make a trial: give it --out DIR, so it does not replace a shipped model")
+    try:
+        trial = {name: with_overrides(recipe(name), *overrides) for name in args.names} if any(overrides) else {}
+    except ValueError as e:
+        p.error(str(e))
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
     table_file = table_path(args.out)
     table = json.loads(table_file.read_text()) if table_file.exists() else {}
     for name in args.names:
-        entry = make_checkpoint(name, args.out, args.work, progress=not args.quiet, cache_dir=args.cache_dir)
+        entry = make_checkpoint(name, args.out, args.work, rec=trial.get(name), progress=not args.quiet,
+                                cache_dir=args.cache_dir)
         table[name] = entry
         table_file.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
         t = entry["test"] or {}
