@@ -203,6 +203,13 @@ def motion_names(template):
     return sorted(template.motions)
 
 
+def _keyframes(template, name):
+    """The (k, P) keyframes of motion ``name``; ValueError naming the known ones otherwise."""
+    if name not in template.motions:
+        raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
+    return template.motions[name]
+
+
 def sequence_params(template, name, frames):
     """(frames, P) parameters of motion ``name`` at ``t = linspace(0, 1, frames)``.
 
@@ -213,11 +220,9 @@ def sequence_params(template, name, frames):
     straight line. This is the ground truth "natural interpolation" the course compares methods
     against.
     """
-    if name not in template.motions:
-        raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
+    K = _keyframes(template, name)
     if not isinstance(frames, (int, np.integer)) or frames < 2:
         raise ValueError(f"frames must be an integer >= 2, got {frames!r}")
-    K = template.motions[name]
     t = np.linspace(0, 1, frames)
     if template.stagger == 0.0:
         tk = np.linspace(0, 1, len(K))
@@ -236,9 +241,7 @@ def keyframe_frames(template, name, frames):
     """The smallest frame count ``>= frames`` at which every keyframe of motion ``name`` falls on a
     frame: ``(k - 1) * ceil((frames - 1) / (k - 1)) + 1`` for ``k`` keyframes (9 frames for 2, 3 or 5
     keyframes; 10 for 4)."""
-    if name not in template.motions:
-        raise ValueError(f"unknown motion {name!r} for family {template.family!r}; known: {motion_names(template)}")
-    k = len(template.motions[name]) - 1
+    k = len(_keyframes(template, name)) - 1
     return k * int(np.ceil((int(frames) - 1) / k)) + 1
 
 
@@ -333,13 +336,13 @@ def with_identity(template, identity, projection_iterations=4, smoothing=5):
     else:
         W = distance_weights(np.stack([f(X) for f in new.part_sdfs], 1), new.blend_width)
     disp = np.stack([fn(X, W) for fn in new.displacement_fns]) if new.displacement_fns else np.zeros((0,) + X.shape)
-    fields, stagger = _soft_tissue(template.family, X, template.F, W, new, template.tissue is None)
-    stagger = template.stagger  # keep the template's own timing (it may differ from the family's)
+    fields, _ = _soft_tissue(template.family, X, template.F, W, new, template.tissue is None)
     T = Template(
         family=template.family, V=X, F=template.F, weights=W, part_names=list(new.part_names),
         parents=new.parents.astype(np.int64), joints=new.joints, frames=new.frames, dofs=list(new.dofs),
         displacements=disp, part_groups=dict(new.part_groups), motions=dict(new.motions),
-        identity=dict(new.identity), sdf=new.sdf, tissue=fields, stagger=stagger,
+        identity=dict(new.identity), sdf=new.sdf, tissue=fields,
+        stagger=template.stagger,  # the template's own timing (it may differ from the family's)
     )
     for a in (T.V, T.weights, T.joints, T.frames, T.displacements):
         a.flags.writeable = False

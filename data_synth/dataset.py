@@ -135,18 +135,19 @@ def _write_identity_extras(to, T, i, params, targets, tag):
         if T.stagger:
             seqs[name]["keyframes"] = motion_keyframes(T, n_frames)[name]
     items, PV, PP, PM, PT = [], [], [], [], []
+    # the local target: pose j with the group's ancestors at rest, so that the masked region moves the
+    # same way in the target and in the partial pose (its ground truth); the rigid control family
+    # keeps its data as it was: the partial pose of pose j itself
+    legacy = to.options.rigid
     for j in targets[:to.options.n_partial_targets]:
         for g in PARTIAL_GROUPS[family]:
-            # the local target: pose j with the group's ancestors at rest, so that the masked region
-            # moves the same way in the target and in the partial pose (its ground truth); the rigid
-            # control family keeps its data as it was: the partial pose of pose j itself
-            legacy = to.options.rigid
-            full = params[j] if legacy else np.where(np.isin([d.part for d in T.dofs], T.ancestor_parts(g)), 0.0, params[j])
+            ancestors = T.ancestor_parts(g)
+            full = params[j] if legacy or not ancestors else np.where(T.dof_mask(ancestors), 0.0, params[j])
             q, X, m = partial_pose(T, full, g)
             items.append({"name": f"{g}_pose{j}", "parts": [g], "affected_parts": [T.part_names[a] for a in T.affected_parts(g)],
                           "pose_index": int(j), "row": len(items), **tag})
             if not legacy:
-                items[-1]["ancestors_at_rest"] = [T.part_names[a] for a in T.ancestor_parts(g)]
+                items[-1]["ancestors_at_rest"] = [T.part_names[a] for a in ancestors]
                 PT.append(T.pose(full))
             PV.append(X)
             PP.append(q)

@@ -44,6 +44,20 @@ def frame_from(direction, palmar):
     return np.stack([x, y, -p], 1)
 
 
+def descendants(parents, parts):
+    """Sorted indices of ``parts`` (indices) and all their descendants in the tree ``parents``
+    (parents come before children).
+
+    >>> descendants([-1, 0, 1, 0], [1])
+    [1, 2]
+    """
+    sel = {int(j) for j in parts}
+    for j in range(len(parents)):
+        if int(parents[j]) in sel:
+            sel.add(j)
+    return sorted(sel)
+
+
 def forward_kinematics(parents, positions, frames, angles):
     """Rest-to-posed rigid maps of every joint.
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .skinning import dual_quaternion_skinning, forward_kinematics
+from .skinning import descendants, dual_quaternion_skinning, forward_kinematics
 
 
 @dataclass(frozen=True)
@@ -154,11 +154,7 @@ class Template:
     def affected_parts(self, parts):
         """Indices of ``parts`` and all their descendants: the parts that move when only the
         degrees of freedom of ``parts`` change (children follow their parents rigidly)."""
-        sel = set(self.part_indices(parts))
-        for j in range(len(self.parents)):  # parents precede children
-            if self.parents[j] in sel:
-                sel.add(j)
-        return sorted(sel)
+        return descendants(self.parents, self.part_indices(parts))
 
     def part_mask(self, parts, threshold=None):
         """(n,) float64 sum of the weights on the affected parts of ``parts`` (in [0, 1]); with a

@@ -34,20 +34,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .skinning import wendland
+from .skinning import descendants, wendland
 
 __all__ = ["SOFT_TISSUE", "soft_tissue_fields", "staggered"]
 
 #: family -> (inner bulge, outer thinning, stagger); a family not listed is rigid
 SOFT_TISSUE = {"hand": (0.15, 0.05, 0.4), "body": (0.15, 0.05, 0.4)}
-
-
-def _descendants(parents, j):
-    sel = {int(j)}
-    for c in range(len(parents)):  # parents precede children
-        if int(parents[c]) in sel:
-            sel.add(c)
-    return sorted(sel)
 
 
 def limb_radius(V, weights, parents, joints, j):
@@ -90,7 +82,7 @@ def soft_tissue_fields(V, N, weights, parents, joints, frames, dofs, inner, oute
         # within 2 rho of the pivot along the bone, and around the limb only (1 up to 1.5 rho from
         # its axis, 0 beyond 2.5 rho): not the other fingers that also descend from the bent part
         near = wendland(np.abs(along) / (2.0 * rho)) * wendland(np.maximum(radial - 1.5 * rho, 0.0) / rho)
-        moved = np.minimum(1.0, 2.0 * weights[:, _descendants(parents, j)].sum(1))
+        moved = np.minimum(1.0, 2.0 * weights[:, descendants(parents, [j])].sum(1))
         # the side a positive angle bends toward: flexion (about y) turns x toward -z, abduction
         # (about z) turns x toward +y (frames' columns: x bone, y flexion axis, z abduction axis)
         side = -frames[j][:, 2] if d.axis == 1 else frames[j][:, 1]

@@ -488,7 +488,7 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(args.threads)
     overrides = (args.model_sets, args.train_sets)
-    if (args.model_sets or args.train_sets) and args.out is None:
+    if any(overrides) and args.out is None:
         p.error("--set and --train-set make a trial: give it --out DIR, so it does not replace a shipped model")
     try:
         trial = {name: with_overrides(recipe(name), *overrides) for name in args.names} if any(overrides) else {}

@@ -94,8 +94,10 @@ def motion_problems(ctx: Context) -> list[Segment]:
     one keyframe to the next where the dataset lists the keyframes (staggered paths, which bend in
     between), else every linear run of the parameters (:func:`motion_segments`)."""
     ds = ctx.ds
-    runs = ctx.take((k, src, motion, ds.sequence_params_of(k)[motion], ds.sequence_keyframes_of(k).get(motion))
-                    for k, src in ctx.identities for motion in sorted(ds.sequences_of(k)))
+    runs = ctx.take((k, src, motion, params[motion], keys.get(motion))
+                    for k, src in ctx.identities
+                    for params, keys in [(ds.sequence_params_of(k), ds.sequence_keyframes_of(k))]
+                    for motion in sorted(params))
     return [Segment(k, src, motion, a, b) for k, src, motion, params, keys in runs
             for a, b in (keyframe_segments(keys) if keys is not None else motion_segments(params))]
 
