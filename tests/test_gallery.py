@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pandas_nb.gallery import GALLERY_DIR, Gallery, demo_models, gallery_names, load_gallery, save_gallery
-from tools.make_galleries import RECIPES, RIGID, build_gallery
+from tools.make_galleries import RECIPES, build_gallery
 
 
 def test_shipped_galleries_are_small_and_consistent():
@@ -40,7 +40,7 @@ def test_shipped_gallery_is_what_the_recipe_builds(family):
     assert np.array_equal(shipped.regions, built.regions.astype(np.float32))
     assert shipped.ball == built.ball and shipped.view == built.view
     # against the generator: the source is the rest template (stored in float32 by the dataset)
-    T = data_synth.make_template(family, rigid=RIGID)
+    T = data_synth.make_template(family)
     assert np.allclose(shipped.V, T.V, atol=1e-6) and np.array_equal(shipped.F, T.F)
     assert np.array_equal(shipped.labels, T.labels) and shipped.part_names == list(T.part_names)
     # a target is the generator's motion at its frame farthest from the rest pose

@@ -31,7 +31,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     evaluation dataset already in place: tables, figures, the claims it can check."""
     import shutil
 
-    from tools.results import EVAL_RIGID, build, dataset_command, families
+    from tools.results import build, dataset_command, families
 
     ck = tmp_path / "ck"
     save_checkpoint(ck / "hand.pt", random_model(3, std=0.05))
@@ -44,7 +44,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     cmd = dataset_command("hand", work / "hand-eval")
     assert cmd[cmd.index("--n") + 1] == "120" and cmd[cmd.index("--remeshed-faces") + 1] == "2000"
     assert cmd[cmd.index("--holdout-identities") + 1] == "2"
-    assert ("--rigid" in cmd) is EVAL_RIGID   # the shipped models' data until they are retrained
+    assert "--rigid" not in cmd   # the default (soft-tissue) family, the data the shipped models learned
     with pytest.raises(ValueError, match="no evaluation dataset"):
         dataset_command("my_meshes", work / "x", ck)
     (ck / "metrics.json").write_text(json.dumps({"my_meshes": {"dataset_command": "python -m my_tool --out DIR"}}))
@@ -60,7 +60,8 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
                     "## Known limitations"):
         assert section in text
     assert "`njf` njf_hand.pt" in text and "| `arap` |" in text
-    assert "`jacobian_interp` (exact by construction on rigid in-betweens under 180°)" in text
+    # the default hand has soft tissue and staggered joints: no oracle row of it is exact by construction
+    assert "| `jacobian_interp` | " in text and "`jacobian_interp` (exact by construction" not in text
     claims = [line for line in text.splitlines() if line.startswith("| holistic interpolation toward a scan")]
     assert claims and all(line.rstrip(" |").endswith(("**holds**", "**tie**", "**fails**")) for line in claims)
     assert "training identities | held-out identities" in text

@@ -91,13 +91,8 @@ def _thumbnails(V, F, labels, displacements, view):
                    size=(THUMBNAIL_INCHES, THUMBNAIL_INCHES), dpi=THUMBNAIL_DPI) for D in displacements]
 
 
-#: the synthetic galleries' data is the rigid control family (``data_synth make --rigid``), the data
-#: the shipped models were trained on; the retrain on the default families (issue 19) sets it to False
-RIGID = True
-
-
 def _synthetic(name: str, recipe: dict) -> dict:
-    args = ["--family", name, "--n", "3", "--seed", "0"] + (["--rigid"] if RIGID else [])
+    args = ["--family", name, "--n", "3", "--seed", "0"]
     command = "python -m data_synth make " + " ".join(args)
     with tempfile.TemporaryDirectory() as tmp:
         with contextlib.redirect_stdout(io.StringIO()):  # the command prints the folder it wrote

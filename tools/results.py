@@ -43,18 +43,14 @@ __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families",
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
 #: poses each; 12 scans and the partial poses of 4 test poses per identity
 EVAL_DATA = {"n": 120, "seed": 1, "holdout_identities": 2, "holdout_poses": 12, "scans": 12, "partial_targets": 4}
-#: the evaluation datasets are the rigid control family (``data_synth make --rigid``) while the
-#: shipped models are those trained on it; the retrain on the default soft-tissue families (issue 19)
-#: sets this to False, so that models and evaluation share their data (docs/data_synth.md)
-EVAL_RIGID = True
 #: the remeshed variant the correspondence-free targets are built on (a density no training used:
 #: the hand trained on its 1250- and 2500-face variants, body and face on their own meshes)
 EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
 #: families whose ground truth makes an oracle baseline exact by construction (docs/data_synth.md):
-#: rigidly skinned parts on straight joint-angle paths (Jacobian interpolation), linear displacement
-#: fields or vertex blends (linear)
-EXACT_BY_CONSTRUCTION = {"hand": ("jacobian_interp",), "body": ("jacobian_interp",), "face": ("linear",),
-                         "ict_face": ("linear",)}
+#: linear displacement fields or vertex blends (linear). The hand and body are not: their default
+#: data has soft tissue and staggered joint paths; only their rigid control family (``--rigid``, not
+#: used here) makes Jacobian interpolation exact
+EXACT_BY_CONSTRUCTION = {"face": ("linear",), "ict_face": ("linear",)}
 #: the label of those rows: where they are exact (the in-between frames of rigid parts turning by less
 #: than 180 degrees; a fist's fingertip turns by 198, which the shortest arc takes the other way)
 EXACT_WHERE = {"jacobian_interp": "exact by construction on rigid in-betweens under 180°",
@@ -184,7 +180,7 @@ def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_D
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(n), "--seed", str(seed),
                 "--holdout-identities", str(e["holdout_identities"]), "--holdout-poses", str(e["holdout_poses"]),
                 "--scans", str(e["scans"]), "--partial-targets", str(e["partial_targets"]),
-                "--remeshed-faces", str(EVAL_REMESH[family])] + (["--rigid"] if EVAL_RIGID else []) + [
+                "--remeshed-faces", str(EVAL_REMESH[family]),
                 "--out", str(out), "--quiet"]
     if family in SYNTHETIC:
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", "40", "--seed", str(seed),

@@ -66,7 +66,7 @@ def remesh_study(hand_faces=(1000, 1538, 3000), n_coeffs=(4, 8, 16), rtols=(1e-3
     """
     import data_synth
 
-    meshes = {k: data_synth.make_template("hand", faces=k, rigid=True) for k in hand_faces}
+    meshes = {k: data_synth.make_template("hand", faces=k) for k in hand_faces}
     ref_mesh = meshes[1538]
     poses = data_synth.sample_poses(ref_mesh, 7, np.random.default_rng(seed))
     out = {}

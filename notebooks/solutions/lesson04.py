@@ -59,7 +59,7 @@ def remeshed_pc2(model, faces: int = 3000) -> dict:
         with torch.no_grad():
             return model.local_features(model.prepare(T.V, T.F)).double().numpy()
 
-    ref, other = data_synth.make_template("hand", rigid=True), data_synth.make_template("hand", faces=faces, rigid=True)
+    ref, other = data_synth.make_template("hand"), data_synth.make_template("hand", faces=faces, rigid=True)
     u, u2 = features(ref), features(other)
     mean, directions, _ = pca(u, 2)
     pc2, pc2_other = (u - mean) @ directions[1], (u2 - mean) @ directions[1]
@@ -76,7 +76,7 @@ def without_diffusion(checkpoint: str = "hand", n_poses: int = 4, seed: int = 0)
     from pandas_nb.mesh import bounding_box_diagonal
     from pandas_nb.checkpoint import load_checkpoint
 
-    hand = data_synth.make_template("hand", rigid=True)
+    hand = data_synth.make_template("hand")
     targets = hand.pose(data_synth.sample_poses(hand, n_poses, np.random.default_rng(seed)))
     diag = bounding_box_diagonal(hand.V)
 

@@ -59,7 +59,7 @@ def overfit(ds, model_config, train_config, n: int = 12, seed: int = 3) -> dict:
     from pandas_nb.evaluate import evaluate_reconstruction
     from pandas_nb.train import train
 
-    few = load_dataset(data_synth.make_dataset("hand", n=n, seed=seed, out=tempfile.mkdtemp(), rigid=True, progress=False))
+    few = load_dataset(data_synth.make_dataset("hand", n=n, seed=seed, out=tempfile.mkdtemp(), progress=False))
     run = train(few, model_config=model_config, train_config=train_config, progress=False)
     on_train = [k for k in few.split("train") if k != few.source_index]
     return {"train": evaluate_reconstruction(run.model, few, on_train)["rms_over_diag_mean"],

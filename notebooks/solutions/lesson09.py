@@ -39,7 +39,7 @@ def ranking_by_seed(model, seeds=(2, 3), work=None) -> dict:
     out = {}
     for seed in seeds:
         folder = tempfile.mkdtemp(prefix=f"lesson09_{seed}_", dir=work)
-        data_synth.make_dataset("hand", 40, seed, folder, rigid=True, progress=False)
+        data_synth.make_dataset("hand", 40, seed, folder, progress=False)
         ev = evaluate({"pandas": model}, folder, experiments=["reconstruction", "interpolation"],
                       methods=["pandas", "jacobian_interp", "linear", "arap"], settings=EvalSettings.for_environment())
         out[seed] = {(r["experiment"], r["method"]): r["value"] for r in ev.results if r["metric"] == "rms_over_diag"}
@@ -53,7 +53,7 @@ def fist_paths(model, frames: int = 9) -> dict:
     round: in between the tips swing the wrong way, while at t = 1 the Jacobians are the target's
     own and the Poisson fit is exact again.
     """
-    hand = data_synth.make_template("hand", rigid=True)
+    hand = data_synth.make_template("hand")
     S, F = hand.V, hand.F
     _, truth = data_synth.sequence(hand, "fist", frames)
     ts = np.linspace(0.0, 1.0, frames)
