@@ -152,10 +152,10 @@ def test_files_go_to_the_package_the_experiments_folder_or_one_folder(tmp_path):
 def test_trial_settings_merge_into_the_recipe_and_bad_ones_are_named(tmp_path, capsys):
     import tools.make_checkpoints as mc
 
-    rec = mc.with_overrides(mc.recipe("hand"), ["n_spectral=32", "code_dim=128"], ["steps=18000"])
+    rec = mc.with_overrides(mc.recipe("hand"), ["n_spectral=32", "code_dim=128"], ["steps=24000"])
     assert rec["model"] == {**mc.recipe("hand")["model"], "n_spectral": 32, "code_dim": 128}
-    assert rec["train"]["steps"] == 18000 and rec["train"]["lr"] == mc.recipe("hand")["train"]["lr"]
-    assert mc.recipe("hand")["train"]["steps"] != 18000          # the recipe itself is unchanged
+    assert rec["train"]["steps"] == 24000 and rec["train"]["lr"] == mc.recipe("hand")["train"]["lr"]
+    assert mc.recipe("hand")["train"]["steps"] != 24000          # the recipe itself is unchanged
     with pytest.raises(ValueError, match="KEY=VALUE"):
         mc.with_overrides(rec, ["code_dim"])
     with pytest.raises(ValueError, match="not JSON"):

@@ -75,13 +75,15 @@ CURVE_WINDOW = 10
 
 #: how every recipe trains (TrainConfig fields): it stops on a plateau of the validation error
 #: (three validations without a 1% improvement drop the learning rate by 0.3x; the plateau after the
-#: third drop ends the run, and the weights of the best validation are kept), with two caps, 8000
+#: third drop ends the run, and the weights of the best validation are kept), with two caps, 18000
 #: steps and 26 minutes of training loop, so that a recipe takes at most about 30 minutes on two
-#: quiet cores (data and operators included). A run the step cap or the plateau stops is
+#: quiet cores (data and operators included). The step cap is above every plateau measured (the
+#: hand stops at about 8000 steps, its NJF-style companion at 9000); the time cap binds first on the
+#: body and the faces, whose steps are slower. A run the step cap or the plateau stops is
 #: reproducible step for step; one the time cap stops (a loaded machine) depends on the machine's
 #: speed, and the table says which cap stopped it (``schedule``).
 PLATEAU = {"schedule": "plateau", "patience": 3, "min_improvement": 0.01, "lr_decay": 0.3, "max_decays": 3,
-           "steps": 8000, "time_budget": 1560.0, "compile": True}
+           "steps": 18000, "time_budget": 1560.0, "compile": True}
 
 #: the loss of every recipe: the paper's vertex and normal terms plus the tangent Jacobian term
 #: (NJF's), which an ablation at equal steps showed to help (docs/measured.md, "The loss")
@@ -475,7 +477,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="model_sets", action="append", default=[], metavar="KEY=VALUE",
                    help="a model setting for this run (JSON value, e.g. code_dim=128); needs --out")
     p.add_argument("--train-set", dest="train_sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="a training setting for this run (JSON value, e.g. steps=18000); needs --out")
+                   help="a training setting for this run (JSON value, e.g. steps=24000); needs --out")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--data", default=None, help=argparse.SUPPRESS)
