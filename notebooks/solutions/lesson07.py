@@ -38,7 +38,8 @@ def probe_r2(coords, poses, new_coords, new, hand, n: int = 3, name: str = "wris
 def thumb_direction(coords, poses, hand, name: str = "thumb_cmc_abd", n: int = 8) -> int:
     """Exercise 3: the principal direction (index from 0, among the first ``n``) whose coordinate has
     the largest absolute correlation with the joint angle ``name``. The thumb moves few faces, so
-    its joints show up in later directions than the wrist's."""
+    no single direction need follow it: with the shipped model the correlations are weak and the
+    largest ones close, so the answer is only meaningful for the ``coords`` it is computed from."""
     j = hand.dof_names.index(name)
     corr = [abs(np.corrcoef(coords[:, i], poses[:, j])[0, 1]) for i in range(min(n, coords.shape[1]))]
     return int(np.argmax(corr))
@@ -48,9 +49,9 @@ def code_space_interpolation(model, hand, q_A, q_B, ts=(0.0, 0.25, 0.5, 0.75, 1.
     """Exercise 4: decode ``(1 - t) z_A + t z_B`` on the rest pose and compare with the generator's
     ``pose((1 - t) q_A + t q_B)``: RMS in % of the diagonal, centroids aligned, per t.
 
-    The error is not largest at the ends (there it is the reconstruction error of A and B) but in
-    between: codes are not linear in the joint angles, so the straight line between two codes is not
-    the straight line between the angles.
+    At the ends the difference is the reconstruction error of A and B. Codes are not linear in the
+    joint angles, so the two paths differ in between too; with the shipped model that difference is
+    no larger than the error at the ends (on the notebook's pair it is largest at t = 1).
     """
     V, F = hand.V, hand.F
     decoder = interpolate.Interpolator(model, (V, F), code=np.zeros(model.config.code_dim))
