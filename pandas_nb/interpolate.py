@@ -175,9 +175,9 @@ def align_target(model, ctx_S, ctx_T, u=None, starts: str = "axes", prefer_ident
     result, also from the geometric result; the second start wins only with an energy below
     ``prefer_identity`` times the first's.
 
-    Accuracy: the shipped hand model partly follows a rotation of its input (its reconstruction
-    of a turned target is itself turned by about half the angle), so the energy is flat within a
-    few degrees and the frame is found only to a few degrees (``benchmarks/bench_generalization.py``,
+    Accuracy: a learned model partly follows a rotation of its input (its reconstruction of a
+    turned target is itself turned, by part of the angle), so the energy is flat within a few
+    degrees and the frame is found only to a few degrees (``benchmarks/bench_generalization.py``,
     numbers in ``docs/measured.md``). The alignment is equivariant, so a target that is already in
     the model's frame lands at the same place (its error goes up by as much); pass ``align=False``
     for such targets.
