@@ -595,10 +595,12 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
         "- `linear` and `arap` leave the unmasked region exactly in place (`locality` 0): the one by its "
         "per-vertex weights, the other by fixing those vertices. Their locality is true by construction; "
         "what they are scored on is the error against the partial pose.",
-        "- `jacobian_interp` is exact by construction on skinning with rigid parts wherever each part "
-        "turns about a fixed axis at a constant rate and by less than 180 degrees: it interpolates each "
-        "face's rotation along the shortest arc, so where a face turns by 180 degrees or more it goes "
-        "the wrong way round. `linear` is exact along a single blendshape or displacement deformer (a motion "
+        "- `jacobian_interp` would be exact by construction on skinning with rigid parts wherever each part "
+        "turns about a fixed axis at a constant rate and by less than 180 degrees (data_synth's rigid control "
+        "family, not used here): it interpolates each face's rotation along the shortest arc, so where a face "
+        "turns by 180 degrees or more it goes the wrong way round. On this page's hand and body the joints start "
+        "and stop at different times and the flesh bulges with the angles, so it is not exact, except on motions "
+        "whose moving joints lie at one depth. `linear` is exact along a single blendshape or displacement deformer (a motion "
         "that moves every vertex on a straight line at constant speed); the ICT face's expressions are "
         "blendshapes. Per motion of identity 0, RMS/diag as solved of the in-between frames and the largest turn "
         "of a face:",
@@ -794,25 +796,23 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
          "farthest-point handles on straight paths) and the references `registration`, `identity` (the source "
          "unchanged), `ground_truth`, `input` (the target itself).", ""]
     L += ["## Known limitations of this evaluation", "",
-          "- **The ground truth is exact for one oracle baseline on data_synth.** Its hand and body in-betweens are "
-          "straight lines in joint-angle space through rigidly skinned parts, so polar Jacobian interpolation given "
-          "the registered target is exact except past a 180 degree turn; the face's motions are linear "
-          "displacement fields and ICT's partials are vertex blends, so `linear` is exact there. Those oracle "
-          "rows are labelled *exact by construction*. This page's hand, body and face data is that rigid control "
-          "family (`data_synth make --rigid`), the data the shipped models were trained on. data_synth's default "
-          "now adds pose-dependent soft tissue and staggered joint paths (docs/data_synth.md): there the oracle "
-          "Jacobian interpolation's median in-between error, keyframe to keyframe, is 1.16% on the hand and 1.55% "
-          "on the body, against 0.068% and 0.093% on the rigid family (`python "
-          "benchmarks/bench_oracle_ground_truth.py`; a test keeps the default above 0.3% and the rigid family "
-          "below 0.1%). The page moves to the default data when the models are retrained on it (issue 19).",
-          "- **Local ground truth.** In these records a partial pose keeps the moved parts' parents at rest while "
-          "the full target also carries the parents' motion; every method pays for that difference (the "
-          "`identity` rows are the error of doing nothing). Default (not rigid) datasets store each partial "
-          "pose's own target, the test pose with the parts' ancestors at rest, and `evaluate` uses it "
-          "(docs/data_synth.md); this page's rigid data keeps the test pose as the target.",
+          "- **Where the ground truth is exact for an oracle baseline.** The hand and body data here is data_synth's "
+          "default: pose-dependent soft tissue and joints that start and stop at different times, so no baseline's "
+          "in-betweens are the ground truth (the oracle Jacobian interpolation's median in-between error, keyframe "
+          "to keyframe, is 1.16% on the hand and 1.55% on the body, against 0.068% and 0.093% on the rigid control "
+          "family, `data_synth make --rigid`: `python benchmarks/bench_oracle_ground_truth.py`; a test keeps the "
+          "default above 0.3% and the rigid family below 0.1%). It stays exact on motions whose moving joints lie "
+          "at one depth of the tree (the hand's spread and wave: the stagger does not offset them). The face's "
+          "motions are linear displacement fields and ICT's partials are vertex blends, so `linear` is exact "
+          "there; those oracle rows are labelled *exact by construction*.",
+          "- **Local ground truth.** Each partial pose has its own target, the test pose with the moved parts' "
+          "ancestors at rest (stored by data_synth), so the masked region moves the same way in the target and in "
+          "the partial pose. The oracles given that target in correspondence then have little left to do inside "
+          "the mask: `linear` is exact there and misses only in the blend band at the region's edge.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
-          "- Only one training seed of each shipped model is evaluated here.", ""]
+          "- Only one training seed of each shipped model is evaluated here; the spread of the hand's PaNDaS and "
+          "NJF-style models over three training seeds, on their own test poses, is in docs/measured.md.", ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
