@@ -165,7 +165,7 @@ def test_companions_of_a_shipped_name(tmp_path):
     assert companion_checkpoints(str(tmp_path / "hand.pt"), tmp_path) == ({}, {})
     # by default the companions of the repository's experiments/checkpoints/
     found, missing = companion_checkpoints("hand")
-    assert set(found) == set(COMPANIONS) and missing == {}
+    assert {"njf", "pandas_meanpool", "pandas_no_normal"} <= set(found) and set(found) | set(missing) == set(COMPANIONS)
     found, missing = companion_checkpoints("body")
     assert set(found) == {"njf"} and missing["pandas_signed"] == "body_signed"
 

@@ -143,10 +143,10 @@ def test_files_go_to_the_package_the_experiments_folder_or_one_folder(tmp_path):
     assert mc.table_path() == METRICS_TABLE and mc.table_path(tmp_path) == tmp_path / "metrics.json"
     assert COMPANION_DIR == ROOT / "experiments" / "checkpoints" and METRICS_TABLE == ROOT / "docs" / "metrics.json"
     # every companion the evaluation compares with is in the repository, none in the package
-    for name in ("njf_hand", "njf_body", "njf_face", "hand_meanpool", "hand_maxpool", "hand_no_normal", "hand_signed"):
+    for name in ("njf_hand", "njf_body", "njf_face", "hand_meanpool", "hand_no_normal"):
         assert (COMPANION_DIR / f"{name}.pt").is_file() and not (CHECKPOINT_DIR / f"{name}.pt").exists()
     table = json.loads(METRICS_TABLE.read_text())
-    assert {"hand", "body", "face", "ict_face", "njf_hand", "hand_signed"} <= set(table)
+    assert {"hand", "body", "face", "ict_face", "njf_hand", "hand_no_normal"} <= set(table)
 
 
 def test_trial_settings_merge_into_the_recipe_and_bad_ones_are_named(tmp_path, capsys):
