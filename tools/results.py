@@ -602,13 +602,13 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
         "and stop at different times and the flesh bulges with the angles, so it is not exact, except on motions "
         "whose moving joints lie at one depth. `linear` is exact along a single blendshape or displacement deformer (a motion "
         "that moves every vertex on a straight line at constant speed); the ICT face's expressions are "
-        "blendshapes. Per motion of identity 0, RMS/diag as solved of the in-between frames and the largest turn "
-        "of a face:",
+        "blendshapes. Per motion of identity 0, RMS/diag of the in-between frames with the translation removed "
+        "(as solved, the Poisson solve's placement adds to it) and the largest turn of a face:",
     ]
     for fam, det in details_by_family.items():
         per = {}
         for d in det:
-            if (d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag_as_solved"
+            if (d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag"
                     and d["method"] in ("jacobian_interp", "linear") and d["subset"].split("@")[-1] in (d["subset"], "id0")):
                 per.setdefault(d["subset"].split("@")[0], {})[d["method"]] = d["value"]
         if per:
