@@ -811,8 +811,9 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "the mask: `linear` is exact there and misses only in the blend band at the region's edge.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
-          "- Only one training seed of each shipped model is evaluated here; the spread of the hand's PaNDaS and "
-          "NJF-style models over three training seeds, on their own test poses, is in docs/measured.md.", ""]
+          "- Only one training seed of each shipped model is evaluated here; the NJF-style hand model's spread over "
+          "three training seeds, on its own test poses, is in docs/measured.md (PaNDaS's other seeds are not "
+          "trained yet).", ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
