@@ -72,6 +72,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CURVES_DIR = ROOT / "docs" / "learning_curves"
 #: steps averaged into one point of the training curves that a shipped checkpoint and docs keep
 CURVE_WINDOW = 10
+#: significant digits of those window means
+CURVE_DIGITS = 4
+
+
+def _digits(x: float) -> float:
+    """``x`` to :data:`CURVE_DIGITS` significant digits."""
+    return float(f"{float(x):.{CURVE_DIGITS}g}")
 
 #: how every recipe trains (TrainConfig fields): it stops on a plateau of the validation error
 #: (three validations without a 1% improvement drop the learning rate by 0.3x; the plateau after the
@@ -350,7 +357,9 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW, diagonal_units: boo
     units of the diagonal), and the validation points as they are (``val_step``,
     ``val_rms_over_diag``, ``val_seconds``: training seconds at each validation). A run trained in
     raw coordinates (``normalize_scale=False``, the ICT face) has its vertex term in those units:
-    with ``diagonal_units=False`` the curve has no ``train_rms_over_diag``.
+    with ``diagonal_units=False`` the curve has no ``train_rms_over_diag``. The window means are kept
+    to :data:`CURVE_DIGITS` significant digits (a plot needs no more, and the shipped checkpoints stay
+    small).
 
     >>> c = learning_curve({"step": [0, 1, 2, 3], "loss": [4.0, 2.0, 1.0, 1.0], "mse": [3.0, 3.0, 0.03, 0.03],
     ...                     "lr": [1.0] * 4, "val_step": [4], "val_rms_over_diag": [0.2], "val_seconds": [9.5]}, 2)
@@ -366,9 +375,9 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW, diagonal_units: boo
         out["step"].append(int(steps[min(a + window, len(steps)) - 1]))
         for k in names:
             part = curves[k][a:a + window]
-            out[k].append(float(sum(part) / len(part)))
+            out[k].append(_digits(sum(part) / len(part)))
     if "mse" in out and diagonal_units:
-        out["train_rms_over_diag"] = [float((3.0 * max(m, 0.0)) ** 0.5) for m in out["mse"]]
+        out["train_rms_over_diag"] = [_digits((3.0 * max(m, 0.0)) ** 0.5) for m in out["mse"]]
     for k in ("val_step", "val_rms_over_diag", "val_seconds"):
         if k in curves:
             out[k] = list(curves[k])
