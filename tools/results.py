@@ -43,18 +43,14 @@ __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families",
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
 #: poses each; 12 scans and the partial poses of 4 test poses per identity
 EVAL_DATA = {"n": 120, "seed": 1, "holdout_identities": 2, "holdout_poses": 12, "scans": 12, "partial_targets": 4}
-#: the evaluation datasets are the rigid control family (``data_synth make --rigid``) while the
-#: shipped models are those trained on it; the retrain on the default soft-tissue families (issue 19)
-#: sets this to False, so that models and evaluation share their data (docs/data_synth.md)
-EVAL_RIGID = True
 #: the remeshed variant the correspondence-free targets are built on (a density no training used:
 #: the hand trained on its 1250- and 2500-face variants, body and face on their own meshes)
 EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
 #: families whose ground truth makes an oracle baseline exact by construction (docs/data_synth.md):
-#: rigidly skinned parts on straight joint-angle paths (Jacobian interpolation), linear displacement
-#: fields or vertex blends (linear)
-EXACT_BY_CONSTRUCTION = {"hand": ("jacobian_interp",), "body": ("jacobian_interp",), "face": ("linear",),
-                         "ict_face": ("linear",)}
+#: linear displacement fields or vertex blends (linear). The hand and body are not: their default
+#: data has soft tissue and staggered joint paths; only their rigid control family (``--rigid``, not
+#: used here) makes Jacobian interpolation exact
+EXACT_BY_CONSTRUCTION = {"face": ("linear",), "ict_face": ("linear",)}
 #: the label of those rows: where they are exact (the in-between frames of rigid parts turning by less
 #: than 180 degrees; a fist's fingertip turns by 198, which the shortest arc takes the other way)
 EXACT_WHERE = {"jacobian_interp": "exact by construction on rigid in-betweens under 180°",
@@ -184,7 +180,7 @@ def dataset_command(family: str, out: Path, checkpoint_dir=None, n: int = EVAL_D
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", str(n), "--seed", str(seed),
                 "--holdout-identities", str(e["holdout_identities"]), "--holdout-poses", str(e["holdout_poses"]),
                 "--scans", str(e["scans"]), "--partial-targets", str(e["partial_targets"]),
-                "--remeshed-faces", str(EVAL_REMESH[family])] + (["--rigid"] if EVAL_RIGID else []) + [
+                "--remeshed-faces", str(EVAL_REMESH[family]),
                 "--out", str(out), "--quiet"]
     if family in SYNTHETIC:
         return [sys.executable, "-m", "data_synth", "make", "--family", family, "--n", "40", "--seed", str(seed),
@@ -599,18 +595,20 @@ def _exact(details_by_family: dict, turns: dict) -> list[str]:
         "- `linear` and `arap` leave the unmasked region exactly in place (`locality` 0): the one by its "
         "per-vertex weights, the other by fixing those vertices. Their locality is true by construction; "
         "what they are scored on is the error against the partial pose.",
-        "- `jacobian_interp` is exact by construction on skinning with rigid parts wherever each part "
-        "turns about a fixed axis at a constant rate and by less than 180 degrees: it interpolates each "
-        "face's rotation along the shortest arc, so where a face turns by 180 degrees or more it goes "
-        "the wrong way round. `linear` is exact along a single blendshape or displacement deformer (a motion "
+        "- `jacobian_interp` would be exact by construction on skinning with rigid parts wherever each part "
+        "turns about a fixed axis at a constant rate and by less than 180 degrees (data_synth's rigid control "
+        "family, not used here): it interpolates each face's rotation along the shortest arc, so where a face "
+        "turns by 180 degrees or more it goes the wrong way round. On this page's hand and body the joints start "
+        "and stop at different times and the flesh bulges with the angles, so it is not exact, except on motions "
+        "whose moving joints lie at one depth. `linear` is exact along a single blendshape or displacement deformer (a motion "
         "that moves every vertex on a straight line at constant speed); the ICT face's expressions are "
-        "blendshapes. Per motion of identity 0, RMS/diag as solved of the in-between frames and the largest turn "
-        "of a face:",
+        "blendshapes. Per motion of identity 0, RMS/diag of the in-between frames with the translation removed "
+        "(as solved, the Poisson solve's placement adds to it) and the largest turn of a face:",
     ]
     for fam, det in details_by_family.items():
         per = {}
         for d in det:
-            if (d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag_as_solved"
+            if (d["experiment"] == "interpolation" and d["metric"] == "rms_over_diag"
                     and d["method"] in ("jacobian_interp", "linear") and d["subset"].split("@")[-1] in (d["subset"], "id0")):
                 per.setdefault(d["subset"].split("@")[0], {})[d["method"]] = d["value"]
         if per:
@@ -798,25 +796,24 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
          "farthest-point handles on straight paths) and the references `registration`, `identity` (the source "
          "unchanged), `ground_truth`, `input` (the target itself).", ""]
     L += ["## Known limitations of this evaluation", "",
-          "- **The ground truth is exact for one oracle baseline on data_synth.** Its hand and body in-betweens are "
-          "straight lines in joint-angle space through rigidly skinned parts, so polar Jacobian interpolation given "
-          "the registered target is exact except past a 180 degree turn; the face's motions are linear "
-          "displacement fields and ICT's partials are vertex blends, so `linear` is exact there. Those oracle "
-          "rows are labelled *exact by construction*. This page's hand, body and face data is that rigid control "
-          "family (`data_synth make --rigid`), the data the shipped models were trained on. data_synth's default "
-          "now adds pose-dependent soft tissue and staggered joint paths (docs/data_synth.md): there the oracle "
-          "Jacobian interpolation's median in-between error, keyframe to keyframe, is 1.16% on the hand and 1.55% "
-          "on the body, against 0.068% and 0.093% on the rigid family (`python "
-          "benchmarks/bench_oracle_ground_truth.py`; a test keeps the default above 0.3% and the rigid family "
-          "below 0.1%). The page moves to the default data when the models are retrained on it (issue 19).",
-          "- **Local ground truth.** In these records a partial pose keeps the moved parts' parents at rest while "
-          "the full target also carries the parents' motion; every method pays for that difference (the "
-          "`identity` rows are the error of doing nothing). Default (not rigid) datasets store each partial "
-          "pose's own target, the test pose with the parts' ancestors at rest, and `evaluate` uses it "
-          "(docs/data_synth.md); this page's rigid data keeps the test pose as the target.",
+          "- **Where the ground truth is exact for an oracle baseline.** The hand and body data here is data_synth's "
+          "default: pose-dependent soft tissue and joints that start and stop at different times, so no baseline's "
+          "in-betweens are the ground truth (the oracle Jacobian interpolation's median in-between error, keyframe "
+          "to keyframe, is 1.16% on the hand and 1.55% on the body, against 0.068% and 0.093% on the rigid control "
+          "family, `data_synth make --rigid`: `python benchmarks/bench_oracle_ground_truth.py`; a test keeps the "
+          "default above 0.3% and the rigid family below 0.1%). It stays exact on motions whose moving joints lie "
+          "at one depth of the tree (the hand's spread and wave: the stagger does not offset them). The face's "
+          "motions are linear displacement fields and ICT's partials are vertex blends, so `linear` is exact "
+          "there; those oracle rows are labelled *exact by construction*.",
+          "- **Local ground truth.** Each partial pose has its own target, the test pose with the moved parts' "
+          "ancestors at rest (stored by data_synth), so the masked region moves the same way in the target and in "
+          "the partial pose. The oracles given that target in correspondence then have little left to do inside "
+          "the mask: `linear` is exact there and misses only in the blend band at the region's edge.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
-          "- Only one training seed of each shipped model is evaluated here.", ""]
+          "- Only one training seed of each shipped model is evaluated here; the NJF-style hand model's spread over "
+          "three training seeds, on its own test poses, is in docs/measured.md (PaNDaS's other seeds are not "
+          "trained yet).", ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
