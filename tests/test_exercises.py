@@ -273,6 +273,11 @@ def test_lesson07(hand, shipped):
     coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb
     assert lesson07.thumb_direction(coords, poses, hand) == 5
     assert graded(checks.thumb_direction, 5, coords, poses, hand) and not graded(checks.thumb_direction, 6, coords, poses, hand)
+    tied = coords.copy()
+    tied[:, 2] = tied[:, 5] + 1e-4 * rng.normal(size=40)               # two directions tie: either is right
+    assert graded(checks.thumb_direction, 2, tied, poses, hand) and graded(checks.thumb_direction, 5, tied, poses, hand)
+    assert "tie" in checks.thumb_direction.grade(2 if lesson07.thumb_direction(tied, poses, hand) == 5 else 5,
+                                                 tied, poses, hand)[1]
     from pandas_nb import interpolate
 
     mixed = interpolate.mix_poses(shipped, (V, F), [(T_A, F), (T_B, F)], regions)

@@ -51,10 +51,14 @@ EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
 #: data has soft tissue and staggered joint paths; only their rigid control family (``--rigid``, not
 #: used here) makes Jacobian interpolation exact
 EXACT_BY_CONSTRUCTION = {"face": ("linear",), "ict_face": ("linear",)}
+#: the same on the local tables: ICT's partial poses are vertex blends of the full expression, so
+#: `linear` given the stored local target is exact everywhere (on the hand, body and face it misses in
+#: the blend band at the region's edge)
+EXACT_LOCAL = {"ict_face": ("linear",)}
 #: the label of those rows: where they are exact (the in-between frames of rigid parts turning by less
 #: than 180 degrees; a fist's fingertip turns by 198, which the shortest arc takes the other way)
 EXACT_WHERE = {"jacobian_interp": "exact by construction on rigid in-betweens under 180°",
-               "linear": "exact by construction on linear displacement fields"}
+               "linear": "exact by construction on linear displacement fields and vertex blends"}
 #: bootstrap of the mean over items: resamples, seed, level
 BOOTSTRAP = {"n": 2000, "seed": 0, "level": 0.95}
 #: families that `python -m data_synth make` generates
@@ -888,8 +892,10 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
                 ev = evals[fam]
                 metric = PRIMARY[exp]
                 ints = {m: _ci(ev, exp, m, metric) for m in res[exp]}
-                # the partial poses keep the parents at rest: no baseline is exact on the local tables
-                exact = EXACT_BY_CONSTRUCTION.get(fam, ()) if exp == "interpolation" else ()
+                # the hand's, body's and face's partial poses keep the parents at rest: no baseline is
+                # exact on their local tables; ICT's are vertex blends (EXACT_LOCAL)
+                exact = (EXACT_BY_CONSTRUCTION.get(fam, ()) if exp == "interpolation"
+                         else EXACT_LOCAL.get(fam, ()) if exp == "local" else ())
                 L += [f"**{fam}**", ""] + _table(res[exp], COLUMNS[exp], interval=(metric, ints), exact=exact) + [""]
                 if track == "free":
                     L += _group_table(ev, exp)

@@ -408,6 +408,10 @@ def probe_r2(my_r2, coords, poses, new_coords, new, hand, n: int = 3):
                    "first coordinates, then 1 - mean((predicted - true)^2) / var(true) for wrist_flex only")
 
 
+#: exercise 3: correlations closer than this to the largest are a tie, and either answer is right
+TIE = 0.005
+
+
 @exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")
 def thumb_direction(my_direction, coords, poses, hand):
     j = hand.dof_names.index("thumb_cmc_abd")
@@ -416,6 +420,9 @@ def thumb_direction(my_direction, coords, poses, hand):
     got = int(my_direction)
     if got == ref:
         return True, f"direction {ref} (d_{ref + 1} in the text), |correlation| {corr[ref]:.2f}"
+    if 0 <= got < len(corr) and corr[got] >= corr[ref] - TIE:
+        return True, (f"direction {got}, |correlation| {corr[got]:.3f}: a tie with direction {ref} "
+                      f"({corr[ref]:.3f}); no single direction follows the thumb")
     if got == ref + 1:
         return False, f"{got}: count from 0 (d_1 is index 0)"
     return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"
