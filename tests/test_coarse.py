@@ -1,6 +1,8 @@
 """Train coarse, decode fine (pandas_nb.coarse, the coarse step of pandas_nb.train.train, the
 coarse-mesh scores of pandas_nb.evaluate) and the shipped ICT face checkpoint."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -265,27 +267,16 @@ def test_shipped_ict_face_checkpoint_is_local():
 
 @pytest.mark.slow
 def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_another():
-    """The smile's code on the demo gallery's mouth region and the surprise's on its brows region:
-    closer to the exact mix than the neutral face, by at least 10% over the face and 15% in the
-    mouth region (how the brows do is reported in docs/large_meshes.md)."""
-    from pandas_nb.gallery import load_gallery
-    from pandas_nb.interpolate import mix_codes
+    """The smile's code on the demo gallery's mouth region and the surprise's on its brows region
+    (``benchmarks/bench_ict_mix.py``, which prints the brows' ratio for docs/large_meshes.md): closer
+    to the exact mix than the neutral face, by at least 10% over the face and 15% in the mouth
+    region."""
+    import importlib.util
 
-    model = load_checkpoint("ict_face")
-    face = load_ict_face()
-    S, F = face.neutral, face.faces
-    smile = {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0}
-    brows = {f"brow{k}Up_{s}": 1.0 for k in ("Inner", "Outer") for s in "LR"}
-    A, B = face.expression(smile), face.expression({**brows, "eyeWide_L": 1.0, "eyeWide_R": 1.0})
-    exact = face.expression({**smile, **brows})
-    gallery = load_gallery("ict_face")
-    regions = dict(zip(gallery.region_names, gallery.regions))
-    masks = np.stack([regions["mouth"], regions["brows"]])
-    ctx = model.prepare(S, F)
-    codes = encode(model, ctx, [(A, F), (B, F)])
-    X = Interpolator(model, ctx, code=mix_codes(codes, masks)).frame(1.0)
-    diag = bounding_box_diagonal(S)
-    rms = lambda P, Q: np.sqrt(((P - Q) ** 2).sum(1).mean()) / diag  # noqa: E731
-    assert rms(X, exact) < 0.9 * rms(S, exact)
-    mouth = np.unique(F[regions["mouth"] > 0.5])
-    assert rms(X[mouth], exact[mouth]) < 0.85 * rms(S[mouth], exact[mouth])
+    spec = importlib.util.spec_from_file_location("bench_ict_mix", Path(__file__).parents[1] / "benchmarks" / "bench_ict_mix.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    rep = bench.mix_report(load_checkpoint("ict_face"), load_ict_face())
+    assert set(rep) == {"face", "mouth", "brows"}
+    assert rep["face"][0] < 0.9 * rep["face"][1]
+    assert rep["mouth"][0] < 0.85 * rep["mouth"][1]
