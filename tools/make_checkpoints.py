@@ -516,8 +516,9 @@ def main(argv: list[str] | None = None) -> int:
         table_file.write_text(json.dumps(table, indent=2, sort_keys=True) + "\n")
         t = entry["test"] or {}
         u = entry["test_identities"] or {}
+        held = f"{u['rms_over_diag_mean']:.4%}" if "rms_over_diag_mean" in u else "none (one identity)"
         print(f"{name}: test RMS/diag {t.get('rms_over_diag_mean', float('nan')):.4%}, held-out identities "
-              f"{u.get('rms_over_diag_mean', float('nan')):.4%}; {entry['steps']} steps at "
+              f"{held}; {entry['steps']} steps at "
               f"{entry['steps_per_second']:.2f}/s, {entry['wall_seconds']:.0f} s in all -> {destination(name, args.out)}")
     return 0
 
