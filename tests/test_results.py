@@ -77,3 +77,25 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     assert tables(again) == tables(text) and len(tables(text)) > 50
     doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
     assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}
+
+
+def test_seed_spread_sentence_follows_the_table(tmp_path):
+    """The results page's sentence on training seeds is computed from the checkpoint table: the
+    values, their range, the untrained seeds, and the ordering claim only when the ranges do not overlap."""
+    from tools import results
+
+    def table(values):
+        doc = {n: {"test": {"rms_over_diag_mean": v / 100}} for n, v in values.items()}
+        (tmp_path / "metrics.json").write_text(json.dumps(doc))
+        return results.seed_spread(tmp_path)
+
+    apart = table({"hand": 1.0, "hand_seed1": 1.1, "hand_seed2": 1.2,
+                   "njf_hand": 1.4, "njf_hand_seed1": 1.5, "njf_hand_seed2": 1.6})
+    assert "`pandas` 1.00% / 1.10% / 1.20% (range 0.20 points)" in apart
+    assert "Every PaNDaS seed is below every NJF-style seed" in apart
+    overlap = table({"hand": 1.0, "hand_seed1": 1.5, "hand_seed2": 1.2,
+                     "njf_hand": 1.4, "njf_hand_seed1": 1.5, "njf_hand_seed2": 1.6})
+    assert "overlap" in overlap and "Every PaNDaS" not in overlap
+    one = table({"hand": 1.0, "njf_hand": 1.4, "njf_hand_seed1": 1.5})
+    assert "2 of its seeds not trained" in one and "1 of its seeds not trained" in one
+    assert "Every PaNDaS" not in one and "overlap" not in one

@@ -746,6 +746,37 @@ def rebuild_page(out: Path, checkpoint_dir=None, only=None, work: Path = Path("r
     return out
 
 
+#: the hand models trained with training seeds 0, 1, 2 by the same recipe (tools.make_checkpoints)
+SEEDS = {"pandas": ("hand", "hand_seed1", "hand_seed2"), "njf": ("njf_hand", "njf_hand_seed1", "njf_hand_seed2")}
+
+
+def seed_spread(ck_dir=None) -> str:
+    """The page's sentence on training seeds: each model's test-pose error over seeds 0, 1, 2 from the
+    checkpoint table (``ck_dir/metrics.json``, default ``docs/metrics.json``), its range, and whether
+    PaNDaS's worst seed is below the NJF-style model's best (computed, so a retrain cannot leave it
+    false)."""
+    shipped = ck_dir is None or Path(ck_dir).resolve() == CHECKPOINT_DIR.resolve()
+    table = recorded_metrics(None, None if shipped else Path(ck_dir) / "metrics.json")
+    parts, got = [], {}
+    for method, names in SEEDS.items():
+        v = [100 * table[n]["test"]["rms_over_diag_mean"] for n in names if n in table]
+        if not v:
+            continue
+        got[method] = v
+        missing = len(names) - len(v)
+        parts.append(f"`{method}` " + " / ".join(f"{x:.2f}%" for x in v)
+                     + (f" (range {max(v) - min(v):.2f} points)" if len(v) > 1 else "")
+                     + (f", {missing} of its seeds not trained" if missing else ""))
+    text = ("- Only training seed 0 of each model is evaluated here. Over training seeds 0, 1 and 2 of the hand "
+            "recipe, test-pose RMS/diag from docs/metrics.json (details in docs/measured.md): " + "; ".join(parts) + ".")
+    if len(got.get("pandas", ())) > 1 and len(got.get("njf", ())) > 1:
+        if max(got["pandas"]) < min(got["njf"]):
+            text += " Every PaNDaS seed is below every NJF-style seed."
+        else:
+            text += " The two models' seed ranges overlap: one seed does not order them."
+    return text
+
+
 def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
     from pandas_nb.evaluate import SCAN_CORRUPTION, TRAINING_CORRUPTION
 
@@ -815,9 +846,7 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "the mask: `linear` is exact there and misses only in the blend band at the region's edge.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
-          "- Only one training seed of each shipped model is evaluated here; the NJF-style hand model's spread over "
-          "three training seeds, on its own test poses, is in docs/measured.md (PaNDaS's other seeds are not "
-          "trained yet).", ""]
+          seed_spread(ck_dir), ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
