@@ -215,6 +215,9 @@ def test_partial_pose_scores_of_a_model_that_does_nothing(ict_dataset):
         assert r["rms_over_diag"] == pytest.approx(r["partial_motion_rms_over_diag"], rel=1e-6)
         assert r["outside_displacement_max"] < 1e-12 and r["n_outside"] > 0
         assert r["vertex_blend_rms_over_diag"] < 0.01 * r["partial_motion_rms_over_diag"]
+        # doing nothing decodes the source: with the vertex means matched its error is the target's motion
+        assert r["full_rms_over_diag_centered"] == pytest.approx(r["target_motion_rms_over_diag_centered"], rel=1e-6)
+        assert r["target_motion_rms_over_diag_centered"] <= r["target_motion_rms_over_diag"] + 1e-15
     with pytest.raises(ValueError, match="no partial poses"):
         partial_pose_scores(model, bent_family(n=6))
     # the registry's partial_poses: the same sheet, its means as records, the references
@@ -252,6 +255,7 @@ def test_shipped_ict_face_checkpoint_is_local():
     diag = bounding_box_diagonal(S)
     out = untouched_vertices(F, mask > 0, len(S))
     moved = np.linalg.norm(X - S, axis=1) / diag
+    X_both = X_both - (X_both[out] - S[out]).mean(0)   # placed as the masked decode is: outside mean kept
     moved_both = np.linalg.norm(X_both - S, axis=1) / diag
     assert out.mean() > 0.2  # the right side of the face and the forehead
     assert moved[out].mean() < 0.5 * moved_both[out].mean()  # the mask confines the motion

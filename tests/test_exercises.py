@@ -273,6 +273,8 @@ def test_lesson07(hand, shipped):
     coords[:, 5] = poses[:, k] + 0.01 * rng.normal(size=40)           # direction 5 follows the thumb
     assert lesson07.thumb_direction(coords, poses, hand) == 5
     assert graded(checks.thumb_direction, 5, coords, poses, hand) and not graded(checks.thumb_direction, 6, coords, poses, hand)
+    assert not graded(checks.thumb_direction, 5.5, coords, poses, hand) and not graded(checks.thumb_direction, -1, coords, poses, hand)
+    assert graded(checks.thumb_direction, 5.0, coords, poses, hand)
     tied = coords.copy()
     tied[:, 2] = tied[:, 5] + 1e-4 * rng.normal(size=40)               # two directions tie: either is right
     assert graded(checks.thumb_direction, 2, tied, poses, hand) and graded(checks.thumb_direction, 5, tied, poses, hand)

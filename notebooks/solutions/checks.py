@@ -417,15 +417,19 @@ def thumb_direction(my_direction, coords, poses, hand):
     j = hand.dof_names.index("thumb_cmc_abd")
     corr = [abs(np.corrcoef(coords[:, i], poses[:, j])[0, 1]) for i in range(min(8, coords.shape[1]))]
     ref = int(np.argmax(corr))
+    if isinstance(my_direction, bool) or not float(my_direction).is_integer():
+        return False, f"{my_direction!r} is not an index: give a whole number from 0 to {len(corr) - 1}"
     got = int(my_direction)
+    if not 0 <= got < len(corr):
+        return False, f"{got} is not among the first {len(corr)} directions: give an index from 0 to {len(corr) - 1}"
     if got == ref:
         return True, f"direction {ref} (d_{ref + 1} in the text), |correlation| {corr[ref]:.2f}"
-    if 0 <= got < len(corr) and corr[got] >= corr[ref] - TIE:
+    if corr[got] >= corr[ref] - TIE:
         return True, (f"direction {got}, |correlation| {corr[got]:.3f}: a tie with direction {ref} "
-                      f"({corr[ref]:.3f}); no single direction follows the thumb")
+                      f"({corr[ref]:.3f}); these poses do not single out one direction")
     if got == ref + 1:
         return False, f"{got}: count from 0 (d_1 is index 0)"
-    return False, f"direction {got} has |correlation| {corr[got] if got < len(corr) else float('nan'):.2f}, another has more"
+    return False, f"direction {got} has |correlation| {corr[got]:.2f}, another has more"
 
 
 @exercise(5, "put the largest distance between your decode and mixed in my_mix_gap")

@@ -203,7 +203,10 @@ def partial_pose_scores(model, data, items=None, rule: str = "mean", identity: i
         from the source (:func:`pandas_nb.metrics.displacement_outside`); ``locality``: mean
         displacement outside over mean displacement inside (:func:`pandas_nb.metrics.locality`);
         ``full_rms_over_diag``: the unmasked decode of ``T`` against ``T``, and
-        ``target_motion_rms_over_diag``: ``T`` against the source;
+        ``target_motion_rms_over_diag``: ``T`` against the source; ``full_rms_over_diag_centered``
+        and ``target_motion_rms_over_diag_centered``: the same with each shape's vertex mean moved
+        onto ``T``'s (translation given: their ratio is the decode's error over doing nothing, with
+        no placement in it);
         ``partial_motion_rms_over_diag``: ``P`` against the source (the error of doing nothing);
         ``vertex_blend_rms_over_diag``: the baseline ``S + w (T - S)`` (the vertex mask applied to
         the true displacement) against ``P``. ``by_side``: the means over the items of each
@@ -251,6 +254,8 @@ def partial_pose_scores(model, data, items=None, rule: str = "mean", identity: i
             "locality": M.locality(X, S, ~out) if some else 0.0,
             "full_rms_over_diag": M.rms_over_diag(X_full, T, diag=diag),
             "target_motion_rms_over_diag": M.rms_over_diag(T, S, diag=diag),
+            "full_rms_over_diag_centered": M.rms_over_diag(X_full, T, align="centroid", diag=diag),
+            "target_motion_rms_over_diag_centered": M.rms_over_diag(S, T, align="centroid", diag=diag),
             "partial_motion_rms_over_diag": M.rms_over_diag(P, S, diag=diag),
             "vertex_blend_rms_over_diag": M.rms_over_diag(S + w[:, None] * (T - S), P, diag=diag),
             "n_outside": int(out.sum()),
