@@ -70,8 +70,11 @@ __all__ = ["RECIPES", "recipe", "model_config", "dataset_command", "destination"
 ROOT = Path(__file__).resolve().parents[1]
 #: where each checkpoint's learning curve goes (``<name>.json`` and ``<name>.png``)
 CURVES_DIR = ROOT / "docs" / "learning_curves"
-#: steps averaged into one point of the training curves that a shipped checkpoint and docs keep
+#: steps averaged into one point of the training curves that docs/learning_curves keeps
 CURVE_WINDOW = 10
+#: the same in a shipped checkpoint (a coarser plot, so that the wheel stays under 8 MB; the full
+#: curve is in docs/learning_curves/<name>.json)
+SHIPPED_CURVE_WINDOW = 40
 #: significant digits of those window means
 CURVE_DIGITS = 4
 
@@ -93,7 +96,7 @@ PLATEAU = {"schedule": "plateau", "patience": 3, "min_improvement": 0.01, "lr_de
            "steps": 18000, "time_budget": 1560.0, "compile": True}
 
 #: the loss of every recipe: the paper's vertex and normal terms plus the tangent Jacobian term
-#: (NJF's), which an ablation at equal steps showed to help (docs/measured.md, "The loss")
+#: (NJF's), which an ablation at equal steps showed to help (docs/measured.md, "Loss ablations behind the recipe")
 LOSS = {"lambda_j": 0.05}
 
 #: the recipe of every checkpoint name (see the module docstring); "nproc": training processes
@@ -113,10 +116,15 @@ RECIPES: dict[str, dict] = {
              "data": {"n": 640, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
              "model_kind": "pandas", "preset": "cpu-fast", "model": dict(LOSS), "nproc": 2,
              "train": {**PLATEAU, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+    # face: scan-like encodings as the hand's (0.8x and 1.6x its 5000 faces; the evaluation's 6500-face
+    # variant is not among them): trained without them for 6565 steps, the face's code moved more
+    # under remeshing than between poses (docs/measured.md, "The face and its scans")
     "face": {"family": "face",
-             "data": {"n": 640, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2},
+             "data": {"n": 640, "seed": 0, "identities": 8, "holdout_identities": 3, "holdout_poses": 6, "scans": 2,
+                      "remeshed_faces": [4000, 8000]},
              "model_kind": "pandas", "preset": "cpu-fast", "model": dict(LOSS), "nproc": 2,
-             "train": {**PLATEAU, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0}},
+             "train": {**PLATEAU, "lr": 3e-3, "batch_size": 3, "val_every": 250, "seed": 0,
+                       "augment_faces": [4000, 8000], "augment_poses": 32, "augment_fraction": 0.5}},
     # ict_face: trains on the face decimated to 2000 faces, in raw coordinates (its deformations are
     # 0.6% of the bounding-box diagonal: scaled by it, the code hardly learns in the first steps)
     "ict_face": {"family": "ict_face", "data": {"n": 500, "seed": 0},
@@ -384,6 +392,36 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW, diagonal_units: boo
     return out
 
 
+def coarsen_curve(curve: dict, factor: int) -> dict:
+    """A :func:`learning_curve` with ``factor`` consecutive windows merged into one: each merged
+    point is the mean of its windows weighted by their steps (``step`` gives each window's last step,
+    so the last, shorter window counts for what it holds), to :data:`CURVE_DIGITS` digits. The
+    derived ``train_rms_over_diag`` is left out (:func:`learning_curve` computes it from ``mse``);
+    the validation points are kept as they are.
+
+    >>> c = {"window": 2, "step": [1, 3, 4], "mse": [1.0, 2.0, 4.0], "train_rms_over_diag": [1, 1, 1], "val_step": [4]}
+    >>> coarsen_curve(c, 2)
+    {'window': 4, 'step': [3, 4], 'mse': [1.5, 4.0], 'val_step': [4]}
+    """
+    if factor < 1:
+        raise ValueError(f"coarsen_curve: factor must be >= 1, got {factor}")
+    steps = list(curve.get("step", []))
+    counts = [b - a for a, b in zip([-1] + steps[:-1], steps)]
+    out = {"window": int(curve.get("window", 1)) * factor, "step": []}
+    names = [k for k in ("loss", "mse", "normal", "jacobian", "lr") if len(curve.get(k, [])) == len(steps)]
+    for k in names:
+        out[k] = []
+    for a in range(0, len(steps), factor):
+        n = counts[a:a + factor]
+        out["step"].append(int(steps[min(a + factor, len(steps)) - 1]))
+        for k in names:
+            out[k].append(_digits(sum(w * x for w, x in zip(n, curve[k][a:a + factor])) / sum(n)))
+    for k in ("val_step", "val_rms_over_diag", "val_seconds"):
+        if k in curve:
+            out[k] = list(curve[k])
+    return out
+
+
 def write_learning_curve(name: str, curves: dict, folder=None, diagonal_units: bool = True) -> tuple[Path, Path]:
     """Write ``<name>.json`` (:func:`learning_curve`) and ``<name>.png`` (training and validation
     RMS/diag against steps and against training minutes) into ``folder`` (default
@@ -432,7 +470,8 @@ def write_learning_curve(name: str, curves: dict, folder=None, diagonal_units: b
 def _ship(path: Path, data_path: str, diagonal_units: bool = True) -> None:
     """Rewrite a checkpoint in its shipped form: no optimiser state (``{}``: resuming starts a fresh
     AdamW), ``data_path`` instead of the folder it was trained from, and the training curves as
-    :func:`learning_curve` keeps them (window means; the validation points as they are)."""
+    window means over :data:`SHIPPED_CURVE_WINDOW` steps (:func:`coarsen_curve` of
+    :func:`learning_curve`; the validation points as they are)."""
     import torch
 
     raw = torch.load(path, map_location="cpu", weights_only=True)
@@ -440,7 +479,8 @@ def _ship(path: Path, data_path: str, diagonal_units: bool = True) -> None:
     data = json.loads(raw["data"])
     data["path"] = data_path
     raw["data"] = json.dumps(data)
-    raw["curves"] = json.dumps(learning_curve(json.loads(raw["curves"]), diagonal_units=diagonal_units))
+    curve = learning_curve(json.loads(raw["curves"]), diagonal_units=diagonal_units)
+    raw["curves"] = json.dumps(coarsen_curve(curve, SHIPPED_CURVE_WINDOW // CURVE_WINDOW))
     tmp = path.with_name(f".{path.name}.ship{os.getpid()}")
     torch.save(raw, tmp)
     os.replace(tmp, path)

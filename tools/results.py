@@ -44,7 +44,8 @@ __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families",
 #: poses each; 12 scans and the partial poses of 4 test poses per identity
 EVAL_DATA = {"n": 120, "seed": 1, "holdout_identities": 2, "holdout_poses": 12, "scans": 12, "partial_targets": 4}
 #: the remeshed variant the correspondence-free targets are built on (a density no training used:
-#: the hand trained on its 1250- and 2500-face variants, body and face on their own meshes)
+#: the hand trained on its 1250- and 2500-face variants, the face on its 4000- and 8000-face ones, the
+#: body on its own mesh; tools.make_checkpoints.RECIPES)
 EVAL_REMESH = {"hand": 2000, "body": 6500, "face": 6500}
 #: families whose ground truth makes an oracle baseline exact by construction (docs/data_synth.md):
 #: linear displacement fields or vertex blends (linear). The hand and body are not: their default
@@ -807,7 +808,7 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
          f"{c['hole_radius']:g} of the diagonal, a rotation of up to {c['max_angle']:g} degrees about a random axis "
          f"and a shift of up to {c['max_shift']:g} of the diagonal. Training saw other corruptions: the hand's "
          f"augmentation used noise {tc['noise']:g}, {tc['holes']} holes of radius {tc['hole_radius']:g} on its "
-         f"1250- and 2500-face variants; data_synth's scans (the oracle `scan` rows, and body and face training "
+         f"1250- and 2500-face variants, the face's on its 4000- and 8000-face variants; data_synth's scans (the oracle `scan` rows, and body and face training "
          f"data) are twice the template's faces, with the same noise and holes, up to {tc['max_angle']:g} degrees "
          f"and {tc['max_shift']:g} of the diagonal. Every method gets the target rigidly aligned onto the source by "
          "the project's trimmed ICP (`pandas_nb.align.rigid_align`). The learned models encode it with their "
