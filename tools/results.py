@@ -840,7 +840,11 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "default above 0.3% and the rigid family below 0.1%). It stays exact on motions whose moving joints lie "
           "at one depth of the tree (the hand's spread and wave: the stagger does not offset them). The face's "
           "motions are linear displacement fields and ICT's partials are vertex blends, so `linear` is exact "
-          "there; those oracle rows are labelled *exact by construction*.",
+          "there on the in-betweens and on ICT's partial poses (on the face's in-betweens to about 0.01%, 0.03% "
+          "on its worst motion, not zero: not every face motion is a single straight displacement; on the "
+          "face's local edits it misses in the blend band, like everywhere); those oracle rows are "
+          "labelled *exact by construction*, the label meaning the interpolation column of the headline "
+          "table and the local table of ICT.",
           "- **Local ground truth.** Each partial pose has its own target, the test pose with the moved parts' "
           "ancestors at rest (stored by data_synth), so the masked region moves the same way in the target and in "
           "the partial pose. The oracles given that target in correspondence then have little left to do inside "
