@@ -96,6 +96,7 @@ def test_seed_spread_sentence_follows_the_table(tmp_path):
     overlap = table({"hand": 1.0, "hand_seed1": 1.5, "hand_seed2": 1.2,
                      "njf_hand": 1.4, "njf_hand_seed1": 1.5, "njf_hand_seed2": 1.6})
     assert "overlap" in overlap and "Every PaNDaS" not in overlap
+    assert "no checkpoint table records other seeds" in results.seed_spread(tmp_path / "empty")
     one = table({"hand": 1.0, "njf_hand": 1.4, "njf_hand_seed1": 1.5})
     assert "2 of its seeds not trained" in one and "1 of its seeds not trained" in one
     assert "Every PaNDaS" not in one and "overlap" not in one

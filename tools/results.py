@@ -757,7 +757,10 @@ def seed_spread(ck_dir=None) -> str:
     PaNDaS's worst seed is below the NJF-style model's best (computed, so a retrain cannot leave it
     false)."""
     shipped = ck_dir is None or Path(ck_dir).resolve() == CHECKPOINT_DIR.resolve()
-    table = recorded_metrics(None, None if shipped else Path(ck_dir) / "metrics.json")
+    try:
+        table = recorded_metrics(None, None if shipped else Path(ck_dir) / "metrics.json")
+    except FileNotFoundError:
+        table = {}
     parts, got = [], {}
     for method, names in SEEDS.items():
         v = [100 * table[n]["test"]["rms_over_diag_mean"] for n in names if n in table]
@@ -768,6 +771,8 @@ def seed_spread(ck_dir=None) -> str:
         parts.append(f"`{method}` " + " / ".join(f"{x:.2f}%" for x in v)
                      + (f" (range {max(v) - min(v):.2f} points)" if len(v) > 1 else "")
                      + (f", {missing} of its seeds not trained" if missing else ""))
+    if not parts:
+        return "- Only training seed 0 of each model is evaluated here (no checkpoint table records other seeds)."
     text = ("- Only training seed 0 of each model is evaluated here. Over training seeds 0, 1 and 2 of the hand "
             "recipe, test-pose RMS/diag from docs/metrics.json (details in docs/measured.md): " + "; ".join(parts) + ".")
     if len(got.get("pandas", ())) > 1 and len(got.get("njf", ())) > 1:
