@@ -43,6 +43,7 @@ def test_make_checkpoints_end_to_end(tmp_path, monkeypatch):
     assert curve["window"] == mc.CURVE_WINDOW and curve["step"] == [2] and len(curve["val_step"]) == 2
     assert ck["curves"]["step"] == [2] and len(curve["train_rms_over_diag"]) == 1
     assert ck["curves"]["window"] == mc.SHIPPED_CURVE_WINDOW and ck["curves"]["mse"] == curve["mse"]
+    assert "train_rms_over_diag" not in ck["curves"]   # derived from mse, left out of the file
     # the ablation: the same data and training, the aggregator changed
     ab = read_checkpoint(tmp_path / "ck" / "hand_meanpool.pt")
     assert ab["model_config"].aggregator == "mean" and ab["model_config"].lambda_j == 1.0

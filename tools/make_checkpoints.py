@@ -302,7 +302,7 @@ def make_checkpoint(name: str, out_dir, work_dir, rec: dict | None = None, progr
     shown = "python " + " ".join(cmd) + " --out DIR"
     diagonal_units = rec["train"].get("normalize_scale", True) is not False
     write_learning_curve(name, read_checkpoint(out_path)["curves"], curves_dir, diagonal_units)
-    _ship(out_path, shown, diagonal_units)
+    _ship(out_path, shown)
     metrics = read_checkpoint(out_path)["metrics"]
     steps = metrics.get("steps", tc.steps)
     ds = load_dataset(data)
@@ -392,36 +392,6 @@ def learning_curve(curves: dict, window: int = CURVE_WINDOW, diagonal_units: boo
     return out
 
 
-def coarsen_curve(curve: dict, factor: int) -> dict:
-    """A :func:`learning_curve` with ``factor`` consecutive windows merged into one: each merged
-    point is the mean of its windows weighted by their steps (``step`` gives each window's last step,
-    so the last, shorter window counts for what it holds), to :data:`CURVE_DIGITS` digits. The
-    derived ``train_rms_over_diag`` is left out (:func:`learning_curve` computes it from ``mse``);
-    the validation points are kept as they are.
-
-    >>> c = {"window": 2, "step": [1, 3, 4], "mse": [1.0, 2.0, 4.0], "train_rms_over_diag": [1, 1, 1], "val_step": [4]}
-    >>> coarsen_curve(c, 2)
-    {'window': 4, 'step': [3, 4], 'mse': [1.5, 4.0], 'val_step': [4]}
-    """
-    if factor < 1:
-        raise ValueError(f"coarsen_curve: factor must be >= 1, got {factor}")
-    steps = list(curve.get("step", []))
-    counts = [b - a for a, b in zip([-1] + steps[:-1], steps)]
-    out = {"window": int(curve.get("window", 1)) * factor, "step": []}
-    names = [k for k in ("loss", "mse", "normal", "jacobian", "lr") if len(curve.get(k, [])) == len(steps)]
-    for k in names:
-        out[k] = []
-    for a in range(0, len(steps), factor):
-        n = counts[a:a + factor]
-        out["step"].append(int(steps[min(a + factor, len(steps)) - 1]))
-        for k in names:
-            out[k].append(_digits(sum(w * x for w, x in zip(n, curve[k][a:a + factor])) / sum(n)))
-    for k in ("val_step", "val_rms_over_diag", "val_seconds"):
-        if k in curve:
-            out[k] = list(curve[k])
-    return out
-
-
 def write_learning_curve(name: str, curves: dict, folder=None, diagonal_units: bool = True) -> tuple[Path, Path]:
     """Write ``<name>.json`` (:func:`learning_curve`) and ``<name>.png`` (training and validation
     RMS/diag against steps and against training minutes) into ``folder`` (default
@@ -467,11 +437,12 @@ def write_learning_curve(name: str, curves: dict, folder=None, diagonal_units: b
     return js, png
 
 
-def _ship(path: Path, data_path: str, diagonal_units: bool = True) -> None:
+def _ship(path: Path, data_path: str) -> None:
     """Rewrite a checkpoint in its shipped form: no optimiser state (``{}``: resuming starts a fresh
     AdamW), ``data_path`` instead of the folder it was trained from, and the training curves as
-    window means over :data:`SHIPPED_CURVE_WINDOW` steps (:func:`coarsen_curve` of
-    :func:`learning_curve`; the validation points as they are)."""
+    :func:`learning_curve` over :data:`SHIPPED_CURVE_WINDOW` steps, without the derived
+    ``train_rms_over_diag`` (:func:`learning_curve` computes it from ``mse``); the validation
+    points as they are."""
     import torch
 
     raw = torch.load(path, map_location="cpu", weights_only=True)
@@ -479,8 +450,9 @@ def _ship(path: Path, data_path: str, diagonal_units: bool = True) -> None:
     data = json.loads(raw["data"])
     data["path"] = data_path
     raw["data"] = json.dumps(data)
-    curve = learning_curve(json.loads(raw["curves"]), diagonal_units=diagonal_units)
-    raw["curves"] = json.dumps(coarsen_curve(curve, SHIPPED_CURVE_WINDOW // CURVE_WINDOW))
+    curve = learning_curve(json.loads(raw["curves"]), window=SHIPPED_CURVE_WINDOW)
+    curve.pop("train_rms_over_diag", None)
+    raw["curves"] = json.dumps(curve)
     tmp = path.with_name(f".{path.name}.ship{os.getpid()}")
     torch.save(raw, tmp)
     os.replace(tmp, path)
