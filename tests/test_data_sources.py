@@ -246,3 +246,21 @@ def test_cli_several_sources_same_seed_same_bytes(tmp_path):
     assert r.returncode == 2 and "n must be >= 6 = 3 x 2 identities" in r.stderr
     r = data_synth_cli("make", "--family", "ict_face", "--n", "5", "--identities", "2", "--out", str(tmp_path / "d"))
     assert r.returncode == 2 and "--identities do not apply to --family ict_face" in r.stderr
+
+
+def test_free_track_items_leave_out_every_rest_pose(multi):
+    """The correspondence-free reconstruction scores test poses and held-out identities' poses, never an
+    identity's rest pose (its own source: exact by construction for ``identity``)."""
+    from pandas_nb.evaluate import EvalSettings
+    from pandas_nb.evaluate.context import Context
+    from pandas_nb.evaluate.free import _free_test_items
+
+    held = [int(i) for i in multi.split("test_identities")]
+    sources = set(multi.sources.tolist())
+    assert sources & set(held), "the held-out identity's split holds its rest pose (what the test guards)"
+    items = _free_test_items(Context(multi, {}, ["identity"], EvalSettings()))
+    scored = [i for _, _, i in items]
+    assert not sources & set(scored)
+    want = sorted((set(int(i) for i in multi.split("test")) | set(held)) - sources)
+    assert sorted(scored) == want
+    assert all(src == int(multi.source_of[i]) for _, src, i in items)

@@ -78,6 +78,30 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     doc = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
     assert {r["method"] for r in doc["results"]} >= {"pandas", "njf", "linear"}
 
+    # one experiment evaluated again and put in place of its saved records; the others untouched
+    from tools.results import merge_records
+
+    build(page, ck, work=work, progress=False, experiments=["scan_reconstruction"],
+          settings=EvalSettings(n_samples=300, arap_iters=5, arap_steps=2, max_items=2))
+    merged = json.loads((tmp_path / "docs" / "results" / "hand.json").read_text())
+    assert set(merged["settings"]["rerun"]) == {"scan_reconstruction"}
+    assert [r for r in merged["results"] if r["experiment"] != "scan_reconstruction"] == [
+        r for r in doc["results"] if r["experiment"] != "scan_reconstruction"]
+    for m, it in doc["items"]["scan_reconstruction"].items():       # same models and data: same values
+        assert merged["items"]["scan_reconstruction"][m]["subset"] == it["subset"]
+        for k, v in it.items():
+            if k != "subset":
+                assert merged["items"]["scan_reconstruction"][m][k] == pytest.approx(v, rel=1e-4, abs=1e-7)
+    assert "`scan_reconstruction` evaluated again on" in page.read_text()
+    other = json.loads(json.dumps(doc))
+    other["settings"]["checkpoints"]["pandas"]["step"] += 1
+    with pytest.raises(ValueError, match="checkpoint of 'pandas' differ"):
+        merge_records(other, doc, ["scan_reconstruction"], "2026-01-01")
+    other = json.loads(json.dumps(doc))
+    other["settings"]["evaluation"]["n_samples"] = 301
+    with pytest.raises(ValueError, match="evaluation settings differ"):
+        merge_records(other, doc, ["scan_reconstruction"], "2026-01-01")
+
 
 def test_seed_spread_sentence_follows_the_table(tmp_path):
     """The results page's sentence on training seeds is computed from the checkpoint table: the

@@ -37,7 +37,7 @@ from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, EvalSettings, compani
                                 evaluate, recorded_metrics)
 
 __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families", "dataset_command", "max_turn",
-           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "rebuild_page", "main"]
+           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "merge_records", "rebuild_page", "main"]
 
 #: the fresh evaluation dataset of a data_synth family: a seed the shipped models never saw, the
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
@@ -106,7 +106,8 @@ TRACKS = {"free": ("scan_reconstruction", "scan_interpolation", "scan_local"),
 #: what each experiment measures, printed under its heading
 EXPLAIN = {
     "scan_reconstruction": "Correspondence-free. Each test pose of every identity as a scan-like target in its own "
-                           "frame (see the track's description); learned models decode the code of the ICP-aligned "
+                           "frame (see the track's description; not the identities' rest poses, which are the sources "
+                           "themselves); learned models decode the code of the ICP-aligned "
                            "target on the rest pose; `registration` is the rest pose registered onto the aligned "
                            "target by trimesh's `nricp_sumner` (what `linear` and `jacobian_interp` return at t = 1); "
                            "`arap` reaches the registered target from sparse handles; `input`: the aligned target "
@@ -649,7 +650,7 @@ class _Family:
 
 
 def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/results-data"), progress: bool = True,
-          settings: EvalSettings | None = None) -> Path:
+          settings: EvalSettings | None = None, experiments=None) -> Path:
     """Regenerate the results page ``out`` (and its figures in ``out`` without suffix).
 
     Args:
@@ -659,7 +660,13 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
         only: restrict to these families.
         work: folder for the generated evaluation datasets.
         settings: :class:`pandas_nb.evaluate.EvalSettings` (default the evaluation's defaults).
+        experiments: evaluate only these experiments and put them in place of the same experiments
+            of each family's saved record (:func:`merge_records`: same models, data and settings,
+            or an error); the page is then rewritten from the records (after a fix to one
+            experiment, without running the others again).
     """
+    if experiments is not None:
+        return _rerun(out, checkpoint_dir, only, work, progress, settings, list(experiments))
     out = Path(out)
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
@@ -688,6 +695,68 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
         _save_records(folder / f"{fam}.json", doc)
     out.write_text(_page(done, skipped, ck_dir, folder) + "\n")
     return out
+
+
+def _rerun(out, checkpoint_dir, only, work, progress, settings, experiments) -> Path:
+    out = Path(out)
+    folder = out.with_suffix("")
+    ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
+    companion_dir = COMPANION_DIR if checkpoint_dir is None else ck_dir
+    for fam in (f for f in families(ck_dir) if only is None or f in only):
+        path = folder / f"{fam}.json"
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no saved record of {fam!r} to put the re-run experiments in; "
+                                    "run python -m tools.results without --experiments first")
+        old = json.loads(path.read_text())
+        wanted = [e for e in experiments if e in old["settings"]["experiments"]]
+        if not wanted:
+            continue
+        models = {"pandas": ck_dir / f"{fam}.pt"}
+        models.update(companion_checkpoints(fam, companion_dir)[0])
+        ds = load_dataset(Path(work) / f"{fam}-eval")
+        t0 = time.perf_counter()
+        ev = evaluate(models, ds, experiments=wanted, settings=settings, keep_examples=True, progress=progress)
+        doc = ev.to_json()
+        doc["timing"]["total_seconds"] = round(time.perf_counter() - t0, 1)
+        _save_records(path, merge_records(old, doc, wanted, time.strftime("%Y-%m-%d")))
+        _figures(fam, ev, ds.F, folder)
+    return rebuild_page(out, checkpoint_dir, None, work)
+
+
+def merge_records(old: dict, new: dict, experiments, date: str) -> dict:
+    """The saved evaluation record ``old`` with the experiments ``experiments`` taken from the
+    evaluation ``new`` (results, per-subset details, items, timing, summaries); ``settings["rerun"]``
+    records when and in how many seconds. Refused (``ValueError`` naming the difference) unless
+    both were made with the same data (fingerprint), evaluation settings and checkpoints."""
+    so, sn = old["settings"], new["settings"]
+    checks = {"evaluation data": (so["data"].get("fingerprint"), sn["data"].get("fingerprint")),
+              "evaluation settings": (so["evaluation"], sn["evaluation"])}
+    for m, c in sn["checkpoints"].items():
+        if m not in so["checkpoints"]:
+            raise ValueError(f"method {m!r} is not in the saved record: evaluate every experiment again")
+        checks[f"checkpoint of {m!r}"] = ({k: v for k, v in so["checkpoints"][m].items() if k != "path"},
+                                          {k: v for k, v in c.items() if k != "path"})
+    for what, (a, b) in checks.items():
+        if a != b:
+            raise ValueError(f"the {what} differ from the saved record's: evaluate every experiment again "
+                             "(python -m tools.results without --experiments)")
+    exps = set(experiments)
+    doc = json.loads(json.dumps(old))
+    doc["results"] = [r for r in old["results"] if r["experiment"] not in exps] + [
+        r for r in new["results"] if r["experiment"] in exps]
+    doc["details"] = [r for r in old["details"] if r["experiment"] not in exps] + [
+        r for r in new["details"] if r["experiment"] in exps]
+    for key in ("items", "timing", "summaries"):
+        part = {k: v for k, v in old.get(key, {}).items() if k not in exps}
+        part.update({k: v for k, v in new.get(key, {}).items() if k in exps})
+        if part or key in old:
+            doc[key] = part
+    doc["timing"]["total_seconds"] = old["timing"].get("total_seconds")
+    doc["settings"]["skipped"] = {**{k: v for k, v in so.get("skipped", {}).items() if k not in exps},
+                                  **{k: v for k, v in sn.get("skipped", {}).items() if k in exps}}
+    doc["settings"]["rerun"] = {**so.get("rerun", {}),
+                                **{e: {"date": date, "seconds": new["timing"].get("total_seconds")} for e in experiments}}
+    return doc
 
 
 #: the per-item metrics the page's intervals and claims use (the JSON keeps only these)
@@ -871,7 +940,9 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
         d = ev.settings["data"]
         L.append(f"| {fam} | `{done[fam].data_command}` ({d['n_shapes']} shapes, {d['n_vertices']} vertices, "
                  f"{len(d['sources'])} identities, {d['n_test']} test poses of identity 0, {len(d['motions'])} motions, "
-                 f"{d['n_partials']} partial poses, {d['n_scans']} scans) | {desc} | {done[fam].seconds:.0f} s |")
+                 f"{d['n_partials']} partial poses, {d['n_scans']} scans) | {desc} | {done[fam].seconds:.0f} s"
+                 + "".join(f"; `{e}` evaluated again on {r['date']} ({r['seconds']:.0f} s, same models and data)"
+                           for e, r in ev.settings.get("rerun", {}).items()) + " |")
     if evals:
         s = next(iter(evals.values())).settings
         e = s["evaluation"]
@@ -964,6 +1035,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     p.add_argument("--page-only", action="store_true",
                    help="rewrite the page from the records and figures saved beside it, without evaluating")
+    p.add_argument("--experiments", nargs="+", default=None,
+                   help="evaluate only these experiments and put them in place of the same ones in the saved "
+                        "records (same models, data and settings; e.g. after a fix to one experiment)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.page_only:
@@ -973,7 +1047,8 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    path = build(args.out, args.checkpoint_dir, args.families, args.work, progress=not args.quiet)
+    path = build(args.out, args.checkpoint_dir, args.families, args.work, progress=not args.quiet,
+                 experiments=args.experiments)
     print(f"wrote {path}")
     return 0
 

@@ -151,7 +151,9 @@ def _free_test_items(ctx: Context) -> list:
     per = {}
     for i in rows:
         per.setdefault(ds.identity_of(i), []).append(i)
-    return [(k, src, i) for k, src in ctx.identities for i in ctx.take(per.get(k, []))]
+    # an identity's rest pose is its source: decoding or registering it onto itself is exact by
+    # construction for ``identity`` and says nothing about a method, so it is not an item
+    return [(k, src, i) for k, src in ctx.identities for i in ctx.take([j for j in per.get(k, []) if j != src])]
 
 
 @experiment("scan_reconstruction", track="free")
