@@ -124,3 +124,18 @@ def test_seed_spread_sentence_follows_the_table(tmp_path):
     one = table({"hand": 1.0, "njf_hand": 1.4, "njf_hand_seed1": 1.5})
     assert "2 of its seeds not trained" in one and "1 of its seeds not trained" in one
     assert "Every PaNDaS" not in one and "overlap" not in one
+
+
+def test_cd_note_names_where_doing_nothing_scores_lower():
+    from pandas_nb.evaluate import Evaluation
+    from tools.results import cd_below_doing_nothing
+
+    def ev(identity_cd):
+        rec = [{"method": m, "experiment": "scan", "metric": k, "value": v} for m, k, v in (
+            ("identity", "chamfer_as_solved", identity_cd), ("pandas", "chamfer_as_solved", 0.001),
+            ("identity", "rms_over_diag_as_solved", 0.007), ("pandas", "rms_over_diag_as_solved", 0.003))]
+        return {"face": Evaluation(rec, [], {}, {}, {}, {}, {})}
+
+    note = cd_below_doing_nothing(ev(0.0006))
+    assert len(note) == 1 and "face `scan`: doing nothing 0.06%, PaNDaS 0.10%" in note[0] and "0.70% against 0.30%" in note[0]
+    assert cd_below_doing_nothing(ev(0.002)) == []

@@ -37,7 +37,7 @@ from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, EvalSettings, compani
                                 evaluate, recorded_metrics)
 
 __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families", "dataset_command", "max_turn",
-           "bootstrap_interval", "verdict", "item_values", "claims_table", "build", "merge_records", "rebuild_page", "main"]
+           "bootstrap_interval", "verdict", "item_values", "claims_table", "cd_below_doing_nothing", "build", "merge_records", "rebuild_page", "main"]
 
 #: the fresh evaluation dataset of a data_synth family: a seed the shipped models never saw, the
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
@@ -554,7 +554,7 @@ def _losses(evals: dict) -> list[str]:
     lines = []
     for fam, ev in evals.items():
         res = _by(ev.results)
-        for exp in TRACKS["free"] + TRACKS["oracle"][:5]:
+        for exp in TRACKS["free"] + TRACKS["oracle"]:
             metric = PRIMARY[exp]
             p = _ci(ev, exp, "pandas", metric)
             if p is None:
@@ -571,6 +571,31 @@ def _losses(evals: dict) -> list[str]:
                 lines.append(f"- {fam}, {exp} ({track}, {_HEADER[metric]}): PaNDaS {_fmt(metric, p[0])}; lower: "
                              + ", ".join(better) + ".")
     return lines or ["- none on the primary metrics."]
+
+
+def cd_below_doing_nothing(evals: dict) -> list[str]:
+    """The page's note on CD: each family and experiment where doing nothing (``identity``) has a
+    lower CD as solved than PaNDaS, with both methods' RMS/diag as solved beside it (CD is
+    surface-to-surface and does not see motion along the surface); empty when there is none."""
+    found = []
+    for fam, ev in evals.items():
+        res = _by(ev.results)
+        for exp, per in res.items():
+            i, p = per.get("identity", {}), per.get("pandas", {})
+            if "chamfer_as_solved" in i and "chamfer_as_solved" in p and i["chamfer_as_solved"] < p["chamfer_as_solved"]:
+                rms = ("" if "rms_over_diag_as_solved" not in i or "rms_over_diag_as_solved" not in p else
+                       f" while RMS/diag as solved is {_fmt('rms_over_diag_as_solved', i['rms_over_diag_as_solved'])} "
+                       f"against {_fmt('rms_over_diag_as_solved', p['rms_over_diag_as_solved'])}")
+                found.append(f"{fam} `{exp}`: doing nothing {_fmt('chamfer', i['chamfer_as_solved'])}, PaNDaS "
+                             f"{_fmt('chamfer', p['chamfer_as_solved'])}{rms}")
+    if not found:
+        return []
+    return ["- **CD can rank doing nothing first.** CD measures the distance between surfaces, not between "
+            "corresponding points, and does not see motion along the surface; where a family's motions move its "
+            "surface little against the diagonal, a method whose small errors point off the surface scores a "
+            "larger CD than the unchanged source. Here doing nothing (`identity`) has a lower CD as solved than "
+            "PaNDaS in: " + "; ".join(found) + ". Those CD columns do not rank the methods; RMS/diag on the "
+            "source's connectivity is the primary number."]
 
 
 def max_turn(ds) -> dict:
@@ -925,7 +950,7 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "the mask: `linear` is exact there and misses only in the blend band at the region's edge.",
           "- **Intervals** resample items; in the interpolation experiments an item is one in-between frame, and the "
           "frames of one motion are correlated, so those intervals are narrower than independent items would give.",
-          seed_spread(ck_dir), ""]
+          *cd_below_doing_nothing(evals), seed_spread(ck_dir), ""]
     L += ["## Settings", ""]
     if not shipped:
         L += [f"The models are from `{ck_dir}`, not the shipped folder; how each was trained is in the table. "
