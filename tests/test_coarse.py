@@ -272,15 +272,23 @@ def test_shipped_ict_face_checkpoint_is_local():
 @pytest.mark.slow
 def test_shipped_ict_face_mixes_the_mouth_of_one_expression_with_the_brows_of_another():
     """The smile's code on the demo gallery's mouth region and the surprise's on its brows region
-    (``benchmarks/bench_ict_mix.py``, which prints the brows' ratio for docs/large_meshes.md): closer
-    to the exact mix than the neutral face, by at least 10% over the face and 15% in the mouth
-    region."""
-    import importlib.util
+    (:func:`pandas_nb.evaluate.sheets.ict_mouth_brows_mix`; ``benchmarks/bench_ict_mix.py`` prints the
+    brows' ratio for docs/large_meshes.md): closer to the exact mix than the neutral face, by at least
+    10% over the face and 15% in the mouth region. The exact mix and the neutral face's errors are
+    checked against the blendshapes directly."""
+    from pandas_nb.evaluate.sheets import ict_mouth_brows_mix
 
-    spec = importlib.util.spec_from_file_location("bench_ict_mix", Path(__file__).parents[1] / "benchmarks" / "bench_ict_mix.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    rep = bench.mix_report(load_checkpoint("ict_face"), load_ict_face())
-    assert set(rep) == {"face", "mouth", "brows"}
-    assert rep["face"][0] < 0.9 * rep["face"][1]
+    face = load_ict_face()
+    out = ict_mouth_brows_mix(load_checkpoint("ict_face"), face)
+    names = [str(n) for n in face.names]
+    exact = face.neutral + sum(face.deltas[names.index(n)] for n in
+                               ("mouthSmile_L", "mouthSmile_R", "browInnerUp_L", "browInnerUp_R", "browOuterUp_L",
+                                "browOuterUp_R"))
+    np.testing.assert_allclose(out["exact"], exact, atol=1e-5)
+    diag = np.linalg.norm(face.neutral.max(0) - face.neutral.min(0))
+    nothing = np.sqrt(((face.neutral - exact) ** 2).sum(1).mean()) / diag
+    rep = out["errors"]
+    assert rep["all"][1] == pytest.approx(nothing, rel=1e-6)
+    assert set(rep) == {"all", "mouth", "brows"}
+    assert rep["all"][0] < 0.9 * rep["all"][1]
     assert rep["mouth"][0] < 0.85 * rep["mouth"][1]

@@ -6,6 +6,8 @@ table (``docs/metrics.json``) records, computed with :mod:`pandas_nb.metrics`.
 - :func:`evaluate_full_resolution`: a model trained on a coarse mesh, the same poses decoded on the
   coarse mesh and on the full one (:mod:`pandas_nb.coarse`).
 - :func:`partial_pose_scores`: the ground-truth partial poses under their masks, item by item.
+- :func:`ict_mouth_brows_mix`: an ICT face model's mix of one expression's mouth with another's
+  brows, against the exact (blendshape) mix, per region.
 
 The experiments ``full_resolution`` and ``partial_poses`` (:mod:`pandas_nb.evaluate.resolution`)
 turn the same numbers into records.
@@ -25,7 +27,7 @@ from .. import metrics as M
 from ..sampler import ContextBank
 
 __all__ = ["rms_summary", "evaluate_reconstruction", "full_resolution_errors", "full_resolution_sheet",
-           "evaluate_full_resolution", "partial_pose_scores"]
+           "evaluate_full_resolution", "partial_pose_scores", "ict_mouth_brows_mix"]
 
 
 def _dataset(data):
@@ -265,3 +267,55 @@ def partial_pose_scores(model, data, items=None, rule: str = "mean", identity: i
     return {"n": len(rows), "items": rows, "mean": {k: float(np.mean([r[k] for r in rows])) for k in keys},
             "max": {k: float(np.max([r[k] for r in rows])) for k in keys},
             "by_side": {s: {k: float(np.mean([r[k] for r in rows if r["side"] == s])) for k in keys} for s in sides}}
+
+
+#: the two expressions of :func:`ict_mouth_brows_mix`: the smile gives the mouth, the surprise (the
+#: four ``brow*Up`` and both ``eyeWide``) the brows; the exact mix is the smile plus the brows
+ICT_SMILE = {"mouthSmile_L": 1.0, "mouthSmile_R": 1.0}
+ICT_BROWS = {f"brow{k}Up_{s}": 1.0 for k in ("Inner", "Outer") for s in "LR"}
+
+
+def ict_mouth_brows_mix(model, face=None, ctx=None) -> dict:
+    """The mouth of the smile and the brows of the surprise on one ICT face, by a model.
+
+    The two codes are mixed (:func:`pandas_nb.interpolate.mix_codes`) on the ICT gallery's
+    ``mouth`` and ``brows`` regions and decoded on the neutral face. The exact mix is the
+    blendshape sum of the smile and the four brow raises (the surprise's ``eyeWide`` is not in it:
+    the eyes are in neither region).
+
+    Args:
+        model: a PaNDaS model of the ICT face (the shipped ``ict_face`` or one trained like it).
+        face: :func:`pandas_nb.data.load_ict_face` (default: loaded).
+        ctx: ``model.prepare(neutral, faces)`` when the caller has it.
+
+    Returns:
+        ``{"mix": (n, 3), "exact": (n, 3), "masks": {"mouth", "brows"}: per-face masks,
+        "errors": {"all" | "mouth" | "brows": (model's RMS to the exact mix, the neutral face's)}}``,
+        the errors over the neutral's bounding-box diagonal on the region's vertices.
+    """
+    from ..data import load_ict_face
+    from ..gallery import load_gallery
+    from ..interpolate import Interpolator, encode, mix_codes
+    from ..mesh import bounding_box_diagonal
+
+    face = load_ict_face() if face is None else face
+    S, F = face.neutral, face.faces
+    A = face.expression(ICT_SMILE)
+    B = face.expression({**ICT_BROWS, "eyeWide_L": 1.0, "eyeWide_R": 1.0})
+    exact = face.expression({**ICT_SMILE, **ICT_BROWS})
+    gallery = load_gallery("ict_face")
+    regions = dict(zip(gallery.region_names, gallery.regions))
+    masks = {name: np.asarray(regions[name], dtype=float) for name in ("mouth", "brows")}
+    ctx = model.prepare(S, F) if ctx is None else ctx
+    codes = encode(model, ctx, [(A, F), (B, F)])
+    X = Interpolator(model, ctx, code=mix_codes(codes, np.stack([masks["mouth"], masks["brows"]]))).frame(1.0)
+    diag = bounding_box_diagonal(S)
+
+    def rms(P, idx):
+        return float(np.sqrt(((P[idx] - exact[idx]) ** 2).sum(1).mean()) / diag)
+
+    errors = {"all": (rms(X, slice(None)), rms(S, slice(None)))}
+    for name, m in masks.items():
+        idx = np.unique(F[m > 0.5])
+        errors[name] = (rms(X, idx), rms(S, idx))
+    return {"mix": X, "exact": exact, "masks": masks, "errors": errors}
