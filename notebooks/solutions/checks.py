@@ -408,8 +408,10 @@ def probe_r2(my_r2, coords, poses, new_coords, new, hand, n: int = 3):
                    "first coordinates, then 1 - mean((predicted - true)^2) / var(true) for wrist_flex only")
 
 
-#: exercise 3: correlations closer than this to the largest are a tie, and either answer is right
-TIE = 0.005
+def correlation_tie(r: float, n: int) -> float:
+    """The standard error of a correlation ``r`` over ``n`` samples, ``(1 - r^2) / sqrt(n - 1)``:
+    exercise 3 calls two correlations closer than this a tie (either answer is right)."""
+    return (1.0 - r * r) / np.sqrt(max(n - 1, 1))
 
 
 @exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")
@@ -424,9 +426,11 @@ def thumb_direction(my_direction, coords, poses, hand):
         return False, f"{got} is not among the first {len(corr)} directions: give an index from 0 to {len(corr) - 1}"
     if got == ref:
         return True, f"direction {ref} (d_{ref + 1} in the text), |correlation| {corr[ref]:.2f}"
-    if corr[got] >= corr[ref] - TIE:
+    tie = correlation_tie(corr[ref], len(poses))
+    if corr[got] >= corr[ref] - tie:
         return True, (f"direction {got}, |correlation| {corr[got]:.3f}: a tie with direction {ref} "
-                      f"({corr[ref]:.3f}); these poses do not single out one direction")
+                      f"({corr[ref]:.3f}), closer than the sampling error of a correlation over {len(poses)} poses "
+                      f"({tie:.3f}); these poses do not single out one direction")
     if got == ref + 1:
         return False, f"{got}: count from 0 (d_1 is index 0)"
     return False, f"direction {got} has |correlation| {corr[got]:.2f}, another has more"
