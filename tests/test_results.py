@@ -63,7 +63,9 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     # the default hand has soft tissue and staggered joints: no oracle row of it is exact by construction
     assert "| `jacobian_interp` | " in text and "`jacobian_interp` (exact by construction" not in text
     claims = [line for line in text.splitlines() if line.startswith("| holistic interpolation toward a scan")]
-    assert claims and all(line.rstrip(" |").endswith(("**holds**", "**tie**", "**fails**")) for line in claims)
+    verdicts = ("**holds**", "**tie**", "**fails**")
+    cells = [[c.strip() for c in line.strip().strip("|").split("|")] for line in claims]
+    assert claims and all(c[5] in verdicts and c[7] in verdicts and c[8].endswith(" of 2") for c in cells)
     assert "training identities | held-out identities" in text
     figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
     assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code",
@@ -139,3 +141,40 @@ def test_cd_note_names_where_doing_nothing_scores_lower():
     note = cd_below_doing_nothing(ev(0.0006))
     assert len(note) == 1 and "face `scan`: doing nothing 0.06%, PaNDaS 0.10%" in note[0] and "0.70% against 0.30%" in note[0]
     assert cd_below_doing_nothing(ev(0.002)) == []
+
+
+def test_paired_difference_is_item_by_item():
+    from pandas_nb.evaluate import Evaluation
+    from tools.results import bootstrap_interval, paired_differences, paired_verdict
+
+    # the other method is worse by 0.1 on every item, while the items spread far more than that
+    ours = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    items = {"x": {"pandas": {"subset": ["a"] * 6, "m": ours}, "njf": {"subset": ["a"] * 6, "m": [v + 0.1 for v in ours]},
+                   "odd": {"subset": ["b"] * 6, "m": ours}}}
+    ev = Evaluation([], [], {}, {}, {}, {}, items)
+    d = paired_differences(ev, "x", "pandas", "njf", "m")
+    assert d == pytest.approx([-0.1] * 6)
+    assert paired_verdict(bootstrap_interval(d)) == "holds"
+    a, b = bootstrap_interval(ours), bootstrap_interval(items["x"]["njf"]["m"])
+    assert a[2] > b[1]                                  # the unpaired intervals overlap: a tie by that rule
+    assert paired_differences(ev, "x", "pandas", "njf", "m", subset=lambda s: s == "z") == []
+    with pytest.raises(ValueError, match="different items"):
+        paired_differences(ev, "x", "pandas", "odd", "m")
+
+
+def test_free_track_standing_names_the_methods_pandas_is_not_ahead_of():
+    from pandas_nb.evaluate import Evaluation
+    from tools.results import free_track_standing
+
+    ours = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    metric = "rms_over_diag_as_solved"
+    items = {"scan_local": {"pandas": {"subset": ["a"] * 6, metric: ours},
+                            "njf": {"subset": ["a"] * 6, metric: [v + 0.001 for v in ours]},
+                            "arap": {"subset": ["a"] * 6, metric: [v - 0.002 for v in ours]},
+                            "identity": {"subset": ["a"] * 6, metric: [v - 0.01 for v in ours]}}}
+    lines = free_track_standing({"hand": Evaluation([], [], {}, {}, {}, {}, items)})
+    line = next(x for x in lines if x.startswith("- hand, scan_local"))
+    assert "`arap` (fails: +0.20%" in line and "`njf`" not in line and "identity" not in line
+    items["scan_local"].pop("arap")
+    lines = free_track_standing({"hand": Evaluation([], [], {}, {}, {}, {}, items)})
+    assert any("lower item for item than every one" in x for x in lines)

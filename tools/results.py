@@ -37,7 +37,7 @@ from pandas_nb.evaluate import (COMPANION_DIR, COMPANIONS, EvalSettings, compani
                                 evaluate, recorded_metrics)
 
 __all__ = ["EVAL_DATA", "EVAL_REMESH", "ORDER", "COLUMNS", "CLAIMS", "families", "dataset_command", "max_turn",
-           "bootstrap_interval", "verdict", "item_values", "claims_table", "cd_below_doing_nothing", "build", "merge_records", "rebuild_page", "main"]
+           "bootstrap_interval", "verdict", "paired_differences", "paired_verdict", "free_track_standing", "item_values", "claims_table", "cd_below_doing_nothing", "build", "merge_records", "rebuild_page", "main"]
 
 #: the fresh evaluation dataset of a data_synth family: a seed the shipped models never saw, the
 #: template's identity (a training identity) with 12 test poses, and two held-out identities of 12
@@ -499,10 +499,75 @@ CLAIMS = (
 )
 
 
+def paired_differences(ev, experiment: str, ours: str, other: str, metric: str, subset=None) -> list:
+    """Per-item ``ours - other`` of one metric over the items both methods scored (the experiment's
+    items are the same inputs for every method, in the same order; ``ValueError`` if their subset
+    labels differ), optionally only of the subsets ``subset(name) -> bool``."""
+    items = (ev.items if hasattr(ev, "items") else ev["items"]).get(experiment, {})
+    a, b = items.get(ours), items.get(other)
+    if not a or not b or metric not in a or metric not in b:
+        return []
+    if a["subset"] != b["subset"]:
+        raise ValueError(f"{experiment}: {ours} and {other} scored different items; no paired difference")
+    return [x - y for x, y, sub in zip(a[metric], b[metric], a["subset"])
+            if x is not None and y is not None and (subset is None or subset(sub))]
+
+
+def paired_verdict(diff) -> str:
+    """``"holds"`` when the interval of the mean paired difference ``(mean, low, high, ...)`` of
+    PaNDaS minus the other method lies below 0, ``"fails"`` above 0, ``"tie"`` when it holds 0.
+
+    >>> paired_verdict((-0.6, -0.8, -0.4, 96)), paired_verdict((0.1, 0.05, 0.2, 36)), paired_verdict((0.0, -0.1, 0.1, 9))
+    ('holds', 'fails', 'tie')
+    """
+    if diff[2] < 0:
+        return "holds"
+    if diff[1] > 0:
+        return "fails"
+    return "tie"
+
+
+def free_track_standing(evals: dict) -> list[str]:
+    """Issue 20's question for each family and correspondence-free interpolation experiment: is
+    PaNDaS ahead of every method given the same input, item for item? A line per family and
+    experiment naming the methods it is not ahead of (paired verdict *tie* or *fails* on the
+    primary metric, with the paired difference); computed, so a retrain cannot leave it false."""
+    lines = []
+    for fam, ev in evals.items():
+        for exp in ("scan_interpolation", "scan_local"):
+            metric = PRIMARY[exp]
+            methods = [m for m in _methods_in(ev.items.get(exp, {}))
+                       if m not in ("pandas", "identity", "input", "ground_truth", "registration")]
+            if "pandas" not in ev.items.get(exp, {}) or not methods:
+                continue
+            behind = []
+            for m in methods:
+                d = bootstrap_interval(paired_differences(ev, exp, "pandas", m, metric))
+                if d is not None and paired_verdict(d) != "holds":
+                    behind.append(f"`{m}` ({paired_verdict(d)}: {_fmt_signed(metric, d[0])} "
+                                  f"[{_fmt_signed(metric, d[1])}, {_fmt_signed(metric, d[2])}])")
+            head = f"- {fam}, {exp} ({_HEADER[metric]}, {len(methods)} other methods): "
+            lines.append(head + ("PaNDaS is lower item for item than every one (paired verdict *holds*)."
+                                 if not behind else "PaNDaS is not lower item for item than " + ", ".join(behind)
+                                 + "; it is lower than the others."))
+    if not lines:
+        return []
+    return ["Is PaNDaS ahead of every method given the same input? The paired differences (PaNDaS minus the "
+            "other, item by item, with 95% intervals; see the claims table) on each correspondence-free "
+            "interpolation experiment:", ""] + lines + [""]
+
+
+def _fmt_signed(metric: str, v: float) -> str:
+    return ("+" if v >= 0 else "-") + _fmt(metric, abs(v))
+
+
 def claims_table(evals: dict, turns: dict) -> list[str]:
     """The claims table: one row per claim, family and subset, PaNDaS and the other method with
-    their 95% intervals and the verdict of :func:`verdict` (computed here, never written by hand)."""
-    L = ["| claim | family | items | PaNDaS | other | verdict |", "| --- | --- | --- | ---: | ---: | --- |"]
+    their 95% intervals and the verdict of :func:`verdict`, then the mean paired difference (PaNDaS
+    minus the other, item by item) with its interval, the verdict of :func:`paired_verdict` and the
+    share of items where PaNDaS is lower (all computed here, never written by hand)."""
+    L = ["| claim | family | items | PaNDaS | other | verdict | paired difference | paired verdict | PaNDaS lower on |",
+         "| --- | --- | --- | ---: | ---: | --- | ---: | --- | ---: |"]
     for text, exp, metric, other, rule in CLAIMS:
         for fam, ev in evals.items():
             subsets = [("all", None)]
@@ -519,8 +584,13 @@ def claims_table(evals: dict, turns: dict) -> list[str]:
                 a, b = _ci(ev, exp, "pandas", metric, subset=sel), _ci(ev, exp, other, metric, subset=sel)
                 if a is None or b is None:
                     continue
+                diffs = paired_differences(ev, exp, "pandas", other, metric, subset=sel)
+                d = bootstrap_interval(diffs)
+                paired = ("| | |" if d is None else
+                          f"| {_fmt_signed(metric, d[0])} [{_fmt_signed(metric, d[1])}, {_fmt_signed(metric, d[2])}] | "
+                          f"**{paired_verdict(d)}** | {np.mean(np.asarray(diffs) < 0):.0%} of {d[3]} |")
                 L.append(f"| {text} ({_HEADER[metric]}) | {fam} | {label}, n = {a[3]} | {_fmt_ci(metric, a)} | "
-                         f"`{other}` {_fmt_ci(metric, b)} | **{verdict(a, b)}** |")
+                         f"`{other}` {_fmt_ci(metric, b)} | **{verdict(a, b)}** " + paired)
     return L
 
 
@@ -993,6 +1063,15 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
           "Each claim of the paper (Besnier et al., CVPR 2026) beside the number here: PaNDaS and the other "
           "method, the mean over all items with its 95% bootstrap interval, and the verdict computed from the "
           "intervals (*holds*: PaNDaS's interval lies below the other's; *fails*: above; *tie*: they overlap). "
+          "Every method scores the same items, so the table also gives the *paired difference*: the mean over "
+          "the items of PaNDaS's value minus the other's, with its 95% bootstrap interval (items resampled "
+          "together), the *paired verdict* (*holds*: the interval lies below 0; *fails*: above; *tie*: it holds "
+          "0) and the share of items on which PaNDaS is lower. The two verdicts answer different questions: the "
+          "first whether the two means are apart given how much the items themselves differ (a fist's "
+          "in-betweens are harder than a spread's for every method), the second whether PaNDaS is lower item "
+          "for item; where the first says *tie* and the second *holds*, PaNDaS is ahead consistently by less "
+          "than the spread between items. The paired intervals are as correlated as the items: in the "
+          "interpolation experiments the frames of one motion are not independent (Known limitations). "
           "ARAPReg, SMS and VCMC are not reproduced; our data are synthetic families whose truth is known.", ""]
     L += claims_table(evals, turns) + [""]
     heads = {"free": [("scan_reconstruction", "rms_over_diag_as_solved"), ("scan_interpolation", "rms_over_diag_as_solved"),
@@ -1005,6 +1084,8 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
               "oracle": "## Headline: oracle track (correspondences or landmarks given to the baselines)"}
     for track, head_cols in heads.items():
         L += [titles[track], ""]
+        if track == "free":
+            L += free_track_standing(evals)
         for fam, res in by_family.items():
             rows: dict = {}
             for exp, metric in head_cols:
