@@ -285,7 +285,7 @@ def test_lesson07(hand, shipped):
     c2, c5 = (abs(np.corrcoef(near[:, i], poses[:, k])[0, 1]) for i in (2, 5))
     assert 0.005 < abs(c5 - c2) < checks.correlation_tie(max(c2, c5), 40)
     assert graded(checks.thumb_direction, 2, near, poses, hand) and graded(checks.thumb_direction, 5, near, poses, hand)
-    assert checks.correlation_tie(0.6, 240) == pytest.approx(0.64 / np.sqrt(239))
+    assert checks.correlation_tie(0.6, 240) == pytest.approx(np.sqrt(2) * 0.64 / np.sqrt(239))
     assert "tie" in checks.thumb_direction.grade(2 if lesson07.thumb_direction(tied, poses, hand) == 5 else 5,
                                                  tied, poses, hand)[1]
     from pandas_nb import interpolate

@@ -65,7 +65,7 @@ def test_results_page_from_the_models_in_a_folder(hand_data, tmp_path):
     claims = [line for line in text.splitlines() if line.startswith("| holistic interpolation toward a scan")]
     verdicts = ("**holds**", "**tie**", "**fails**")
     cells = [[c.strip() for c in line.strip().strip("|").split("|")] for line in claims]
-    assert claims and all(c[5] in verdicts and c[7] in verdicts and c[8].endswith(" of 2") for c in cells)
+    assert claims and all(c[5] in verdicts and c[7] in verdicts and c[8].endswith(" of " + c[2].split("n = ")[1]) for c in cells)
     assert "training identities | held-out identities" in text
     figures = sorted(p.name for p in (tmp_path / "docs" / "results").glob("*.png"))
     assert figures == sorted(f"hand_{e}.png" for e in ("reconstruction", "interpolation", "local", "scan", "remesh_code",
@@ -139,7 +139,8 @@ def test_cd_note_names_where_doing_nothing_scores_lower():
         return {"face": Evaluation(rec, [], {}, {}, {}, {}, {})}
 
     note = cd_below_doing_nothing(ev(0.0006))
-    assert len(note) == 1 and "face `scan`: doing nothing 0.06%, PaNDaS 0.10%" in note[0] and "0.70% against 0.30%" in note[0]
+    assert len(note) == 1 and "face `scan` (doing nothing: as solved 0.06% against PaNDaS's 0.10%" in note[0]
+    assert "RMS/diag as solved 0.70% against 0.30%" in note[0]
     assert cd_below_doing_nothing(ev(0.002)) == []
 
 

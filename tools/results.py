@@ -635,7 +635,12 @@ def _losses(evals: dict) -> list[str]:
                     continue
                 c = _ci(ev, exp, m, metric)
                 if c is not None and c[0] < p[0]:
-                    better.append(f"`{m}` {_fmt(metric, c[0])} ({'ahead beyond the intervals' if verdict(c, p) == 'holds' else 'tie'})")
+                    gap = ""
+                    if _fmt(metric, c[0]) == _fmt(metric, p[0]):      # equal at the table's digits: say by how much
+                        by = 100 * (p[0] - c[0]) if metric in _PERCENT else p[0] - c[0]
+                        gap = ", lower by " + (f"{by:.4f}" if by >= 5e-5 else "less than 0.0001") + (
+                            " points" if metric in _PERCENT else "")
+                    better.append(f"`{m}` {_fmt(metric, c[0])} ({'ahead beyond the intervals' if verdict(c, p) == 'holds' else 'tie'}{gap})")
             if better:
                 track = "correspondence-free" if exp in TRACKS["free"] else "oracle"
                 lines.append(f"- {fam}, {exp} ({track}, {_HEADER[metric]}): PaNDaS {_fmt(metric, p[0])}; lower: "
@@ -645,27 +650,33 @@ def _losses(evals: dict) -> list[str]:
 
 def cd_below_doing_nothing(evals: dict) -> list[str]:
     """The page's note on CD: each family and experiment where doing nothing (``identity``) has a
-    lower CD as solved than PaNDaS, with both methods' RMS/diag as solved beside it (CD is
-    surface-to-surface and does not see motion along the surface); empty when there is none."""
+    lower CD as solved than PaNDaS, with both methods' CD with the translation removed and RMS/diag
+    as solved beside it; empty when there is none."""
     found = []
     for fam, ev in evals.items():
         res = _by(ev.results)
         for exp, per in res.items():
             i, p = per.get("identity", {}), per.get("pandas", {})
-            if "chamfer_as_solved" in i and "chamfer_as_solved" in p and i["chamfer_as_solved"] < p["chamfer_as_solved"]:
-                rms = ("" if "rms_over_diag_as_solved" not in i or "rms_over_diag_as_solved" not in p else
-                       f" while RMS/diag as solved is {_fmt('rms_over_diag_as_solved', i['rms_over_diag_as_solved'])} "
-                       f"against {_fmt('rms_over_diag_as_solved', p['rms_over_diag_as_solved'])}")
-                found.append(f"{fam} `{exp}`: doing nothing {_fmt('chamfer', i['chamfer_as_solved'])}, PaNDaS "
-                             f"{_fmt('chamfer', p['chamfer_as_solved'])}{rms}")
+            if not ("chamfer_as_solved" in i and "chamfer_as_solved" in p and i["chamfer_as_solved"] < p["chamfer_as_solved"]):
+                continue
+            parts = [f"as solved {_fmt('chamfer', i['chamfer_as_solved'])} against PaNDaS's "
+                     f"{_fmt('chamfer', p['chamfer_as_solved'])}"]
+            if "chamfer" in i and "chamfer" in p:
+                parts.append(f"translation removed {_fmt('chamfer', i['chamfer'])} against {_fmt('chamfer', p['chamfer'])}")
+            if "rms_over_diag_as_solved" in i and "rms_over_diag_as_solved" in p:
+                parts.append(f"RMS/diag as solved {_fmt('rms_over_diag', i['rms_over_diag_as_solved'])} against "
+                             f"{_fmt('rms_over_diag', p['rms_over_diag_as_solved'])}")
+            found.append(f"{fam} `{exp}` (doing nothing: " + "; ".join(parts) + ")")
     if not found:
         return []
-    return ["- **CD can rank doing nothing first.** CD measures the distance between surfaces, not between "
-            "corresponding points, and does not see motion along the surface; where a family's motions move its "
-            "surface little against the diagonal, a method whose small errors point off the surface scores a "
-            "larger CD than the unchanged source. Here doing nothing (`identity`) has a lower CD as solved than "
-            "PaNDaS in: " + "; ".join(found) + ". Those CD columns do not rank the methods; RMS/diag on the "
-            "source's connectivity is the primary number."]
+    return ["- **CD can rank doing nothing first.** CD depends on where a result is placed as well as on its "
+            "shape: a decode keeps the source's vertex mean as solved (under a mask, the untouched vertices'), so where a motion moves the ground "
+            "truth's mean (a jaw opening) the decode's unmoved parts are offset by that shift, while the unchanged "
+            "source leaves them in place; with the translation removed it is the unchanged source that is moved. "
+            "Where the faces' motions are small against the diagonal, that offset can be as large as the CD "
+            "differences between methods. Doing nothing (`identity`) has a lower CD as solved than PaNDaS in: " + "; ".join(found)
+            + ". Read those CD columns as placement as much as shape; RMS/diag, vertex for vertex, is the primary "
+            "number."]
 
 
 def max_turn(ds) -> dict:
@@ -1052,8 +1063,8 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
               f"where only the end is scored. CD and HD: {e['n_samples']} samples per surface (seed "
               f"{e['sample_seed']}), the same barycentric samples for every method. Intervals: percentile "
               f"bootstrap of the mean over items, {BOOTSTRAP['n']} resamples (seed {BOOTSTRAP['seed']}). The "
-              "evaluation times were measured on a machine shared with other jobs (2 cores, loaded). Missing "
-              "companions are simply absent from the tables."]
+              "evaluation times are wall clock on this project's 2-core machine (`docs/measured.md` says which "
+              "were taken on quiet cores). Missing companions are simply absent from the tables."]
     for fam, why in skipped.items():
         L.append(f"- {fam}: skipped ({why})")
     for fam, ev in evals.items():

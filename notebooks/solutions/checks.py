@@ -409,9 +409,11 @@ def probe_r2(my_r2, coords, poses, new_coords, new, hand, n: int = 3):
 
 
 def correlation_tie(r: float, n: int) -> float:
-    """The standard error of a correlation ``r`` over ``n`` samples, ``(1 - r^2) / sqrt(n - 1)``:
-    exercise 3 calls two correlations closer than this a tie (either answer is right)."""
-    return (1.0 - r * r) / np.sqrt(max(n - 1, 1))
+    """About the standard error of the difference of two correlations near ``r`` over ``n``
+    samples, ``sqrt(2) (1 - r^2) / sqrt(n - 1)`` (each correlation's large-sample error, the two
+    taken as independent; an approximation): exercise 3 calls two correlations closer than this a
+    tie (either answer is right)."""
+    return np.sqrt(2.0) * (1.0 - r * r) / np.sqrt(max(n - 1, 1))
 
 
 @exercise(3, "put the index (from 0) of the direction that follows thumb_cmc_abd in my_direction")
@@ -429,7 +431,7 @@ def thumb_direction(my_direction, coords, poses, hand):
     tie = correlation_tie(corr[ref], len(poses))
     if corr[got] >= corr[ref] - tie:
         return True, (f"direction {got}, |correlation| {corr[got]:.3f}: a tie with direction {ref} "
-                      f"({corr[ref]:.3f}), closer than the sampling error of a correlation over {len(poses)} poses "
+                      f"({corr[ref]:.3f}), closer than about the sampling error of their difference over {len(poses)} poses "
                       f"({tie:.3f}); these poses do not single out one direction")
     if got == ref + 1:
         return False, f"{got}: count from 0 (d_1 is index 0)"
