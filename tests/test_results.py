@@ -140,6 +140,7 @@ def test_cd_note_names_where_doing_nothing_scores_lower():
 
     note = cd_below_doing_nothing(ev(0.0006))
     assert len(note) == 1 and "face `scan` (doing nothing: as solved 0.06% against PaNDaS's 0.10%" in note[0]
+    assert "no higher one with the translation removed" in note[0]     # no translation-removed CD: not placement
     assert "RMS/diag as solved 0.70% against 0.30%" in note[0]
     assert cd_below_doing_nothing(ev(0.002)) == []
 
@@ -178,4 +179,4 @@ def test_free_track_standing_names_the_methods_pandas_is_not_ahead_of():
     assert "`arap` (fails: +0.20%" in line and "`njf`" not in line and "identity" not in line
     items["scan_local"].pop("arap")
     lines = free_track_standing({"hand": Evaluation([], [], {}, {}, {}, {}, items)})
-    assert any("lower item for item than every one" in x for x in lines)
+    assert any("below 0 against every one" in x for x in lines)

@@ -547,14 +547,14 @@ def free_track_standing(evals: dict) -> list[str]:
                     behind.append(f"`{m}` ({paired_verdict(d)}: {_fmt_signed(metric, d[0])} "
                                   f"[{_fmt_signed(metric, d[1])}, {_fmt_signed(metric, d[2])}])")
             head = f"- {fam}, {exp} ({_HEADER[metric]}, {len(methods)} other methods): "
-            lines.append(head + ("PaNDaS is lower item for item than every one (paired verdict *holds*)."
-                                 if not behind else "PaNDaS is not lower item for item than " + ", ".join(behind)
-                                 + "; it is lower than the others."))
+            lines.append(head + ("PaNDaS's mean paired difference is below 0 against every one (paired verdict "
+                                 "*holds*)." if not behind else "PaNDaS's mean paired difference is not below 0 "
+                                 "against " + ", ".join(behind) + "; against the others it is."))
     if not lines:
         return []
-    return ["Is PaNDaS ahead of every method given the same input? The paired differences (PaNDaS minus the "
-            "other, item by item, with 95% intervals; see the claims table) on each correspondence-free "
-            "interpolation experiment:", ""] + lines + [""]
+    return ["Is PaNDaS ahead of every method given the same input? The mean paired differences (PaNDaS minus "
+            "the other, item by item, with 95% intervals) on each correspondence-free interpolation experiment; "
+            "the claims table gives, for its rows, the share of items on which PaNDaS is lower:", ""] + lines + [""]
 
 
 def _fmt_signed(metric: str, v: float) -> str:
@@ -651,8 +651,9 @@ def _losses(evals: dict) -> list[str]:
 def cd_below_doing_nothing(evals: dict) -> list[str]:
     """The page's note on CD: each family and experiment where doing nothing (``identity``) has a
     lower CD as solved than PaNDaS, with both methods' CD with the translation removed and RMS/diag
-    as solved beside it; empty when there is none."""
-    found = []
+    as solved beside it, split by whether PaNDaS is lower once the translation is removed; empty
+    when there is none."""
+    placed, both = [], []
     for fam, ev in evals.items():
         res = _by(ev.results)
         for exp, per in res.items():
@@ -666,17 +667,24 @@ def cd_below_doing_nothing(evals: dict) -> list[str]:
             if "rms_over_diag_as_solved" in i and "rms_over_diag_as_solved" in p:
                 parts.append(f"RMS/diag as solved {_fmt('rms_over_diag', i['rms_over_diag_as_solved'])} against "
                              f"{_fmt('rms_over_diag', p['rms_over_diag_as_solved'])}")
-            found.append(f"{fam} `{exp}` (doing nothing: " + "; ".join(parts) + ")")
-    if not found:
-        return []
-    return ["- **CD can rank doing nothing first.** CD depends on where a result is placed as well as on its "
-            "shape: a decode keeps the source's vertex mean as solved (under a mask, the untouched vertices'), so where a motion moves the ground "
-            "truth's mean (a jaw opening) the decode's unmoved parts are offset by that shift, while the unchanged "
-            "source leaves them in place; with the translation removed it is the unchanged source that is moved. "
-            "Where the faces' motions are small against the diagonal, that offset can be as large as the CD "
-            "differences between methods. Doing nothing (`identity`) has a lower CD as solved than PaNDaS in: " + "; ".join(found)
-            + ". Read those CD columns as placement as much as shape; RMS/diag, vertex for vertex, is the primary "
-            "number."]
+            text = f"{fam} `{exp}` (doing nothing: " + "; ".join(parts) + ")"
+            (placed if "chamfer" in i and "chamfer" in p and p["chamfer"] < i["chamfer"] else both).append(text)
+    L = []
+    if placed:
+        L.append("- **CD can score doing nothing below PaNDaS.** CD depends on where a result is placed as well as "
+                 "on its shape: a decode keeps the source's vertex mean as solved (under a mask, the untouched "
+                 "vertices'), so where a motion moves the ground truth's mean (a jaw opening) the decode's unmoved "
+                 "parts are offset by that shift, while the unchanged source leaves them in place; with the "
+                 "translation removed it is the unchanged source that is moved. Where the faces' motions are small "
+                 "against the diagonal, that offset can be as large as the CD differences between methods. Doing "
+                 "nothing (`identity`) has a lower CD than PaNDaS as solved and a higher one with the translation "
+                 "removed in: " + "; ".join(placed) + ". Read those CD columns as placement as much as shape; "
+                 "RMS/diag, vertex for vertex, is the primary number.")
+    if both:
+        L.append("- Doing nothing (`identity`) has a lower CD than PaNDaS as solved, and no higher one with the "
+                 "translation removed, in: " + "; ".join(both) + ". There PaNDaS's decode is not closer to the "
+                 "ground-truth surface than the unchanged source, whatever the placement.")
+    return L
 
 
 def max_turn(ds) -> dict:
@@ -1072,16 +1080,17 @@ def _page(done: dict, skipped: dict, ck_dir, folder) -> str:
             L.append(f"- {fam}, `{exp}`: not run ({why}).")
     L += ["", "## The paper's claims", "",
           "Each claim of the paper (Besnier et al., CVPR 2026) beside the number here: PaNDaS and the other "
-          "method, the mean over all items with its 95% bootstrap interval, and the verdict computed from the "
+          "method, the mean over the row's items with its 95% bootstrap interval, and the verdict computed from the "
           "intervals (*holds*: PaNDaS's interval lies below the other's; *fails*: above; *tie*: they overlap). "
           "Every method scores the same items, so the table also gives the *paired difference*: the mean over "
           "the items of PaNDaS's value minus the other's, with its 95% bootstrap interval (items resampled "
           "together), the *paired verdict* (*holds*: the interval lies below 0; *fails*: above; *tie*: it holds "
           "0) and the share of items on which PaNDaS is lower. The two verdicts answer different questions: the "
           "first whether the two means are apart given how much the items themselves differ (a fist's "
-          "in-betweens are harder than a spread's for every method), the second whether PaNDaS is lower item "
-          "for item; where the first says *tie* and the second *holds*, PaNDaS is ahead consistently by less "
-          "than the spread between items. The paired intervals are as correlated as the items: in the "
+          "in-betweens are harder than a spread's for every method), the second whether the mean of the "
+          "per-item differences is apart from 0. Where the first says *tie* and the second *holds*, the share "
+          "column tells whether PaNDaS is lower on most items or a few large differences carry the mean. The "
+          "paired intervals are as correlated as the items: in the "
           "interpolation experiments the frames of one motion are not independent (Known limitations). "
           "ARAPReg, SMS and VCMC are not reproduced; our data are synthetic families whose truth is known.", ""]
     L += claims_table(evals, turns) + [""]
