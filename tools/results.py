@@ -543,8 +543,9 @@ def free_track_standing(evals: dict) -> list[str]:
             behind = []
             for m in methods:
                 d = bootstrap_interval(paired_differences(ev, exp, "pandas", m, metric))
-                if d is not None and paired_verdict(d) != "holds":
-                    behind.append(f"`{m}` ({paired_verdict(d)}: {_fmt_signed(metric, d[0])} "
+                v = None if d is None else paired_verdict(d)
+                if v not in (None, "holds"):
+                    behind.append(f"`{m}` ({v}: {_fmt_signed(metric, d[0])} "
                                   f"[{_fmt_signed(metric, d[1])}, {_fmt_signed(metric, d[2])}])")
             head = f"- {fam}, {exp} ({_HEADER[metric]}, {len(methods)} other methods): "
             lines.append(head + ("PaNDaS's mean paired difference is below 0 against every one (paired verdict "
@@ -750,6 +751,15 @@ def _run_dataset_command(cmd: list[str]) -> None:
         subprocess.run(cmd, check=True)
 
 
+def _family_models(fam: str, checkpoint_dir=None) -> dict:
+    """method -> checkpoint path of a family: its PaNDaS model and the companions found beside it
+    (the shipped folder's companions are in ``experiments/checkpoints/``)."""
+    ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
+    models = {"pandas": ck_dir / f"{fam}.pt"}
+    models.update(companion_checkpoints(fam, COMPANION_DIR if checkpoint_dir is None else ck_dir)[0])
+    return models
+
+
 @dataclass
 class _Family:
     """What the page shows of one family: its evaluation, the records by experiment and method,
@@ -785,7 +795,6 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
     ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
-    companion_dir = COMPANION_DIR if checkpoint_dir is None else ck_dir
     done, skipped = {}, {}
     for fam in (f for f in families(ck_dir) if only is None or f in only):
         data = Path(work) / f"{fam}-eval"
@@ -796,8 +805,7 @@ def build(out: Path, checkpoint_dir=None, only=None, work: Path = Path("runs/res
             continue
         if not (data / "dataset.json").exists():
             _run_dataset_command(cmd)
-        models = {"pandas": ck_dir / f"{fam}.pt"}
-        models.update(companion_checkpoints(fam, companion_dir)[0])
+        models = _family_models(fam, checkpoint_dir)
         ds = load_dataset(data)
         t0 = time.perf_counter()
         ev = evaluate(models, ds, settings=settings, keep_examples=True, progress=progress)
@@ -815,7 +823,6 @@ def _rerun(out, checkpoint_dir, only, work, progress, settings, experiments) -> 
     out = Path(out)
     folder = out.with_suffix("")
     ck_dir = Path(CHECKPOINT_DIR if checkpoint_dir is None else checkpoint_dir)
-    companion_dir = COMPANION_DIR if checkpoint_dir is None else ck_dir
     for fam in (f for f in families(ck_dir) if only is None or f in only):
         path = folder / f"{fam}.json"
         if not path.exists():
@@ -825,8 +832,7 @@ def _rerun(out, checkpoint_dir, only, work, progress, settings, experiments) -> 
         wanted = [e for e in experiments if e in old["settings"]["experiments"]]
         if not wanted:
             continue
-        models = {"pandas": ck_dir / f"{fam}.pt"}
-        models.update(companion_checkpoints(fam, companion_dir)[0])
+        models = _family_models(fam, checkpoint_dir)
         ds = load_dataset(Path(work) / f"{fam}-eval")
         t0 = time.perf_counter()
         ev = evaluate(models, ds, experiments=wanted, settings=settings, keep_examples=True, progress=progress)
@@ -856,10 +862,8 @@ def merge_records(old: dict, new: dict, experiments, date: str) -> dict:
                              "(python -m tools.results without --experiments)")
     exps = set(experiments)
     doc = json.loads(json.dumps(old))
-    doc["results"] = [r for r in old["results"] if r["experiment"] not in exps] + [
-        r for r in new["results"] if r["experiment"] in exps]
-    doc["details"] = [r for r in old["details"] if r["experiment"] not in exps] + [
-        r for r in new["details"] if r["experiment"] in exps]
+    for key in ("results", "details"):
+        doc[key] = [r for r in old[key] if r["experiment"] not in exps] + [r for r in new[key] if r["experiment"] in exps]
     for key in ("items", "timing", "summaries"):
         part = {k: v for k, v in old.get(key, {}).items() if k not in exps}
         part.update({k: v for k, v in new.get(key, {}).items() if k in exps})

@@ -310,12 +310,7 @@ def ict_mouth_brows_mix(model, face=None, ctx=None) -> dict:
     codes = encode(model, ctx, [(A, F), (B, F)])
     X = Interpolator(model, ctx, code=mix_codes(codes, np.stack([masks["mouth"], masks["brows"]]))).frame(1.0)
     diag = bounding_box_diagonal(S)
-
-    def rms(P, idx):
-        return float(np.sqrt(((P[idx] - exact[idx]) ** 2).sum(1).mean()) / diag)
-
-    errors = {"all": (rms(X, slice(None)), rms(S, slice(None)))}
-    for name, m in masks.items():
-        idx = np.unique(F[m > 0.5])
-        errors[name] = (rms(X, idx), rms(S, idx))
+    regions_v = {"all": slice(None), **{name: np.unique(F[m > 0.5]) for name, m in masks.items()}}
+    errors = {name: tuple(M.rms_over_diag(P[idx], exact[idx], diag=diag) for P in (X, S))
+              for name, idx in regions_v.items()}
     return {"mix": X, "exact": exact, "masks": masks, "errors": errors}
